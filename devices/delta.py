@@ -26,6 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from mapping.jit import njit
+
 Vec3 = tuple[float, float, float]
 
 
@@ -42,6 +44,12 @@ class DeltaGeometry(NamedTuple):
 _PHI = (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
 _COS = tuple(math.cos(p) for p in _PHI)
 _SIN = tuple(math.sin(p) for p in _PHI)
+#: Leg terms as the kernels store them: LT_SIZE floats per leg i at at + LT_SIZE i: cos θ_i,
+#: sin θ_i, the row (p − c_i)ᵀ of A, B_ii.
+LT_COS, LT_SIN, LT_A, LT_B, LT_SIZE = 0, 1, 2, 5, 6
+#: Failure code of joint_torques_into as the kernels report it (0–2 name a leg out of reach).
+SINGULAR = 3
+_SINGULAR_MSG = "singular delta configuration"
 
 
 class Unreachable(ValueError):
@@ -56,38 +64,95 @@ class LegTerms(NamedTuple):
     B: Vec3  # (p − c_i)ᵀ c_i'(θ_i)
 
 
-def _leg_angle(g: DeltaGeometry, x: float, y: float, z: float, i: int) -> float:
-    """θ_i from −2 a x0 cos θ + 2 a z sin θ = b² − a² − x0² − y² − z² (elbow-out branch)."""
-    c, s = _COS[i], _SIN[i]
-    xl = c * x + s * y
-    yl = -s * x + c * y
-    x0 = xl + g.effector_radius_m - g.base_radius_m
-    a = g.upper_arm_m
-    A = -2.0 * a * x0
-    B = 2.0 * a * z
-    C = g.parallelogram_m**2 - a * a - x0 * x0 - yl * yl - z * z
-    n = math.hypot(A, B)
-    if n == 0.0 or abs(C) > n:
-        raise Unreachable(f"position {(x, y, z)} (kinematic frame) is out of reach of leg {i}")
-    return math.atan2(B, A) + math.acos(C / n)
+@njit(cache=True)
+def leg_terms_into(base: float, eff: float, a: float, b: float, x: float, y: float, z: float,
+                   lt: np.ndarray, at: int) -> int:
+    """Leg terms (LT_*) into lt[at:at + 3 LT_SIZE] at p_K = (x, y, z); −1, or the first leg
+    out of reach. base, eff, a, b: DeltaGeometry's radii, upper arm and parallelogram.
+
+    θ_i solves A cos θ + B sin θ = C with A = −2 a x0, B = 2 a z, C = b² − a² − x0² − y_l²
+    − z² (x0, y_l the effector in leg i's frame moved in by r): θ = α + β, α = atan2(B, A),
+    β = acos(C / n) (elbow-out branch), n = √(A² + B²), so cos θ, sin θ follow from
+    cos α = A / n, sin α = B / n, cos β = C / n, sin β = √((n − C)(n + C)) / n without
+    trigonometric calls. With c_i'(θ) = (−c a sin θ, −s a sin θ, −a cos θ),
+    B_ii = (p − c_i)ᵀ c_i'(θ_i).
+    """
+    reach = base - eff
+    for i in range(3):
+        c, s = _COS[i], _SIN[i]
+        xl = c * x + s * y
+        yl = -s * x + c * y
+        x0 = xl + eff - base
+        qa = -2.0 * a * x0
+        qb = 2.0 * a * z
+        qc = b * b - a * a - x0 * x0 - yl * yl - z * z
+        n = math.sqrt(qa * qa + qb * qb)
+        if n == 0.0 or abs(qc) > n:
+            return i
+        ca, sa, cb, sb = qa / n, qb / n, qc / n, math.sqrt((n - qc) * (n + qc)) / n
+        ct, st = ca * cb - sa * sb, sa * cb + ca * sb
+        e = reach + a * ct  # elbow (minus r) radial distance
+        dx, dy, dz = x - c * e, y - s * e, z + a * st
+        k = at + LT_SIZE * i
+        lt[k + LT_COS] = ct
+        lt[k + LT_SIN] = st
+        lt[k + LT_A] = dx
+        lt[k + LT_A + 1] = dy
+        lt[k + LT_A + 2] = dz
+        lt[k + LT_B] = -a * (st * (c * dx + s * dy) + ct * dz)
+    return -1
+
+
+@njit(cache=True)
+def joint_torques_into(lt: np.ndarray, at: int, fx: float, fy: float, fz: float,
+                       tau: np.ndarray, tau_at: int) -> bool:
+    """τ = Jᵀ f = B A⁻ᵀ f into tau[tau_at:tau_at + 3] (N·m, f in N) from the leg terms at
+    lt[at:], Cramer's rule; False if A is singular."""
+    r0, r1, r2 = at + LT_A, at + LT_SIZE + LT_A, at + 2 * LT_SIZE + LT_A
+    a00, a01, a02 = lt[r0], lt[r0 + 1], lt[r0 + 2]
+    a10, a11, a12 = lt[r1], lt[r1 + 1], lt[r1 + 2]
+    a20, a21, a22 = lt[r2], lt[r2 + 1], lt[r2 + 2]
+    # Cofactors c_ij of A: A⁻ᵀ = C / det(A), so y = A⁻ᵀ f = C f / det.
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    c10 = a02 * a21 - a01 * a22
+    c11 = a00 * a22 - a02 * a20
+    c12 = a01 * a20 - a00 * a21
+    c20 = a01 * a12 - a02 * a11
+    c21 = a02 * a10 - a00 * a12
+    c22 = a00 * a11 - a01 * a10
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if det == 0.0:
+        return False
+    b = at + LT_B
+    tau[tau_at] = lt[b] * ((c00 * fx + c01 * fy + c02 * fz) / det)
+    tau[tau_at + 1] = lt[b + LT_SIZE] * ((c10 * fx + c11 * fy + c12 * fz) / det)
+    tau[tau_at + 2] = lt[b + 2 * LT_SIZE] * ((c20 * fx + c21 * fy + c22 * fz) / det)
+    return True
+
+
+def unreachable(code: int, p_K: Vec3) -> Unreachable:
+    """The error for a failed leg_terms_into (leg 0–2 at p_K) or joint_torques_into (SINGULAR)."""
+    if code == SINGULAR:
+        return Unreachable(_SINGULAR_MSG)
+    return Unreachable(f"position {tuple(p_K)} (kinematic frame) is out of reach of leg {code}")
 
 
 def leg_terms(g: DeltaGeometry, p_D: Vec3) -> LegTerms:
-    """Joint angles and the rows of A, diagonal of B at effector position p_D (device frame)."""
-    x, y, z = p_D[0], p_D[1], p_D[2] - g.centre_depth_m
-    a, reach = g.upper_arm_m, g.base_radius_m - g.effector_radius_m
-    thetas, rows, diag = [], [], []
-    for i in range(3):
-        th = _leg_angle(g, x, y, z, i)
-        ct, st = math.cos(th), math.sin(th)
-        e = reach + a * ct  # elbow (minus r) radial distance
-        c, s = _COS[i], _SIN[i]
-        dx, dy, dz = x - c * e, y - s * e, z + a * st
-        thetas.append(th)
-        rows.append((dx, dy, dz))
-        # c_i'(θ) = (−c a sin θ, −s a sin θ, −a cos θ)
-        diag.append(-a * (st * (c * dx + s * dy) + ct * dz))
-    return LegTerms(tuple(thetas), tuple(rows), tuple(diag))
+    """Joint angles and the rows of A, diagonal of B at effector position p_D (device frame).
+
+    θ_i = atan2(sin θ_i, cos θ_i) ∈ (−π, π] (over the workspace θ stays within ±1.3 rad).
+    """
+    p_K = (float(p_D[0]), float(p_D[1]), float(p_D[2]) - g.centre_depth_m)
+    lt = np.empty(3 * LT_SIZE)
+    leg = leg_terms_into(g.base_radius_m, g.effector_radius_m, g.upper_arm_m,
+                         g.parallelogram_m, *p_K, lt, 0)
+    if leg >= 0:
+        raise unreachable(leg, p_K)
+    rows = lt.reshape(3, LT_SIZE).tolist()
+    return LegTerms(tuple(math.atan2(r[LT_SIN], r[LT_COS]) for r in rows),
+                    tuple(tuple(r[LT_A:LT_B]) for r in rows), tuple(r[LT_B] for r in rows))
 
 
 def inverse_kinematics(g: DeltaGeometry, p_D: Vec3) -> Vec3:
@@ -128,24 +193,10 @@ def jacobian(g: DeltaGeometry, p_D: Vec3) -> np.ndarray:
 
 
 def joint_torques(lt: LegTerms, f_D: Vec3) -> Vec3:
-    """τ = Jᵀ f = B A⁻ᵀ f (N·m) for effector force f_D (N), Cramer's rule on the 3 × 3 Aᵀ."""
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = lt.A
-    # Cofactors c_ij of A: A⁻ᵀ = C / det(A), so y = A⁻ᵀ f = C f / det.
-    c00 = a11 * a22 - a12 * a21
-    c01 = a12 * a20 - a10 * a22
-    c02 = a10 * a21 - a11 * a20
-    c10 = a02 * a21 - a01 * a22
-    c11 = a00 * a22 - a02 * a20
-    c12 = a01 * a20 - a00 * a21
-    c20 = a01 * a12 - a02 * a11
-    c21 = a02 * a10 - a00 * a12
-    c22 = a00 * a11 - a01 * a10
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    if det == 0.0:
-        raise Unreachable("singular delta configuration")
-    fx, fy, fz = f_D
-    y0 = (c00 * fx + c01 * fy + c02 * fz) / det
-    y1 = (c10 * fx + c11 * fy + c12 * fz) / det
-    y2 = (c20 * fx + c21 * fy + c22 * fz) / det
-    b0, b1, b2 = lt.B
-    return (b0 * y0, b1 * y1, b2 * y2)
+    """τ = Jᵀ f = B A⁻ᵀ f (N·m) for effector force f_D (N), see joint_torques_into."""
+    arr = np.array([(math.cos(t), math.sin(t), *row, b)
+                    for t, row, b in zip(lt.theta, lt.A, lt.B, strict=True)]).ravel()
+    tau = np.empty(3)
+    if not joint_torques_into(arr, 0, float(f_D[0]), float(f_D[1]), float(f_D[2]), tau, 0):
+        raise Unreachable(_SINGULAR_MSG)
+    return (float(tau[0]), float(tau[1]), float(tau[2]))

@@ -8,7 +8,9 @@ Name "master", rate f_m; subscribes ``thumb/state``, ``index/state`` (DeviceStat
    the mean fingertips, mapping/virtual_object.py),
 2. smooths the newest slave feedback over ⌊f_m / f_s⌋ cycles (§IV),
 3. maps it back to the two fingers, λ_m = G_m# w_s + N_Gm ξ (§III-B, sign convention in
-   mapping/master_mapping.py), adds the six virtual walls acting on o_m (§V) and limits,
+   mapping/master_mapping.py), adds the six virtual walls acting on o_m (§V) and limits
+   (stages 1–3 are one compiled kernel, :func:`transparency_forces`, on the device states
+   as a (6, 3) array, ROWS_*),
 4. hands the forces to the passivity layer (:meth:`MasterStation._passivity`, the one place
    where forces leave the transparency layer and where energy packets are exchanged),
 5. fades the result: to zero within ``fade_out_s`` when an input is missing or a device is
@@ -33,10 +35,16 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from devices.config import FINGERS, MasterConfig
-from devices.multirate import FeedbackSmoother, ObjectAverager, cycles_per_feedback
-from devices.walls import wall_force
+from devices.multirate import (
+    FeedbackSmoother,
+    ObjectAverager,
+    averager_add,
+    cycles_per_feedback,
+    smoother_step,
+)
+from devices.walls import WB_SIZE, wall_force, wall_params
+from mapping.jit import njit
 from mapping.master_mapping import (
-    FingerForces,
     limit_forces,
     master_grasp,
     object_increment,
@@ -55,8 +63,60 @@ from teleop_app.messages import (
     ObjectFeedback,
 )
 
-_ZERO3 = np.zeros(3)
 _log = logging.getLogger(__name__)
+_F64 = np.dtype(np.float64)  # np.array converts faster given a dtype than given a type
+
+# One cycle's device states as a (6, 3) array, two rows (thumb, index) per DeviceState field
+ROWS_P = 0  # p_Nm, m
+ROWS_V = 2  # v_Nm, m/s
+ROWS_F_HELD = 4  # f_Nm, the force each device rendered, N
+
+# The station's constants array (MS_*)
+MS_SCALE = 0  # slave → master force scaling s
+MS_MAX_FORCE = 1  # per-finger force limit, N
+MS_R = 2  # R_Nm_Ns (9, row-major): orientation of the slave palm {N_s} in {N_m}
+MS_WALLS = 11  # the walls' constants array (devices/walls.py, WB_*)
+MS_SIZE = MS_WALLS + WB_SIZE
+
+
+def station_params(cfg: MasterConfig) -> np.ndarray:
+    """The constants array (MS_*) of a master station."""
+    params = np.empty(MS_SIZE)
+    params[MS_SCALE] = cfg.force_scale
+    params[MS_MAX_FORCE] = cfg.max_force_n
+    R = Rotation.from_rotvec(np.asarray(cfg.Nm_rotvec_Ns, float)).as_matrix()
+    params[MS_R:MS_R + 9] = R.ravel()
+    params[MS_WALLS:MS_SIZE] = wall_params(cfg.walls)
+    return params
+
+
+@njit(cache=True)
+def transparency_forces(rows: np.ndarray, fb: np.ndarray, fb_increment: np.ndarray,
+                        fb_left: np.ndarray, sum_Nm: np.ndarray, count: np.ndarray,
+                        params: np.ndarray, f_Nm: np.ndarray, obj: np.ndarray) -> None:
+    """Stages 1–3 of one cycle (telemanipulation §III, §IV, §V) from the device rows (ROWS_*).
+
+    Adds the fingertips to the averager (sum_Nm, count), advances the feedback smoother
+    (fb = [w_s (6) in {N_m}; ξ], fb_increment, fb_left), takes the twist
+    u̇_m = (G_mᵀ)# [v1; v2] (its linear part drives the walls on o_m) and maps back
+    f_Nm = −s (G_m# w_s + N_Gm ξ) + G_m# [f_wall; 0], limited (rows: thumb, index);
+    obj = [o_m; R_Nm_Nsᵀ o_m; d_m].
+    """
+    p = rows[ROWS_P:ROWS_P + 2]
+    averager_add(sum_Nm, count, p)
+    smoother_step(fb, fb_increment, fb_left)
+    mg = master_grasp(p[0], p[1])
+    twist = object_increment(mg, rows.reshape(18)[3 * ROWS_V:3 * ROWS_V + 6])
+    fx, fy, fz = wall_force(mg.o_m, twist, params[MS_WALLS:MS_SIZE])
+    w_env = np.zeros(6)
+    w_env[0], w_env[1], w_env[2] = fx, fy, fz
+    f_Nm[:] = rendered_forces(mg, fb[:6], fb[6], params[MS_SCALE], params[MS_MAX_FORCE], w_env)
+    o, R = mg.o_m, params[MS_R:MS_R + 9]
+    for j in range(3):
+        obj[j] = o[j]
+        obj[3 + j] = o[0] * R[j] + o[1] * R[3 + j] + o[2] * R[6 + j]
+    dx, dy, dz = p[1, 0] - p[0, 0], p[1, 1] - p[0, 1], p[1, 2] - p[0, 2]
+    obj[6] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 class MasterPassivity(Protocol):
@@ -94,18 +154,37 @@ class MasterStation:
         self._dt = 1.0 / cfg.rate_hz
         self._n_sub = cycles_per_feedback(cfg.rate_hz, cfg.slave_rate_hz)
         self._smoother = FeedbackSmoother(self._n_sub, 7)  # [w_s (6) in {N_m}; ξ]
+        self._target = np.zeros(7)  # the newest feedback as the smoother's target
         self._averager = ObjectAverager()
-        self._R_Nm_Ns = Rotation.from_rotvec(np.asarray(cfg.Nm_rotvec_Ns, float)).as_matrix()
+        self._params = station_params(cfg)
+        self._R_Nm_Ns = self._params[MS_R:MS_R + 9].reshape(3, 3)
+        self._max_force_n = float(cfg.max_force_n)
         self._cycle = 0
         self._fade = 0.0
-        self._forces = FingerForces(_ZERO3, _ZERO3)  # last forces out of the layers, unfaded
+        self._forces = np.zeros((2, 3))  # last forces out of the layers, unfaded (thumb, index)
         self._fb_key: tuple[int, float] | None = None
         self.dropped_feedback = 0  # feedbacks ignored because they were not finite
         self._feedback: ObjectFeedback | None = None  # new, well-formed feedback of this cycle
         self._tripped = dict.fromkeys(FINGERS, False)
-        self._o_m = _ZERO3
-        self._d_m = 0.0
+        self._obj = np.zeros(7)  # [o_m; o_m in {N_s}; d_m] of the newest fingertips
         self._p_Nm: tuple[list[float], list[float]] | None = None  # newest fingertips, {N_m}
+        self._compile()
+
+    def _compile(self) -> None:
+        """Run every kernel of the cycle once on scratch state with the cycle's argument types,
+        so that no compilation (or cache load) happens inside the loop."""
+        rows = np.zeros((6, 3))
+        rows[ROWS_P + 1, 1] = 0.05
+        smoother, averager = FeedbackSmoother(1, 7), ObjectAverager()
+        smoother.set_target(np.zeros(7))
+        smoother.step()
+        averager.add(rows[ROWS_P:ROWS_P + 2])
+        averager.take()
+        transparency_forces(rows, smoother.value, smoother.increment, smoother.left,
+                            averager.sum_Nm, averager.count, self._params, np.empty((2, 3)),
+                            np.empty(7))
+        limit_forces(rows[ROWS_P:ROWS_P + 2], self._max_force_n, np.empty((2, 3)))
+        rotate_wrench(self._R_Nm_Ns, np.zeros(6), self._target[:6])
 
     def step(self, t: float, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
         """One master cycle (see the module docstring for the order of the stages)."""
@@ -118,17 +197,18 @@ class MasterStation:
             self._update_trip_latch("index", index)
         self._take_feedback(fb)
         if devices_ok:
-            self._forces = self._passivity(self._transparency(thumb, index), thumb, index)
+            rows = np.array([thumb.p_Nm, index.p_Nm, thumb.v_Nm, index.v_Nm,
+                             thumb.f_Nm, index.f_Nm], _F64)  # ROWS_*
+            self._forces = self._passivity(self._transparency(rows), rows)
         healthy = (devices_ok and isinstance(fb, ObjectFeedback)
                    and thumb.status == "ok" and index.status == "ok"
                    and thumb.force_enabled and index.force_enabled)
         self._update_fade(healthy)
         f = self._fade
+        f_thumb, f_index = (f * self._forces).tolist()
         out: dict[str, Message] = {
-            "force_thumb": ForceCommand(f_Nm=(f * self._forces.thumb).tolist(),
-                                        enable=not self._tripped["thumb"]),
-            "force_index": ForceCommand(f_Nm=(f * self._forces.index).tolist(),
-                                        enable=not self._tripped["index"]),
+            "force_thumb": ForceCommand(f_Nm=f_thumb, enable=not self._tripped["thumb"]),
+            "force_index": ForceCommand(f_Nm=f_index, enable=not self._tripped["index"]),
         }
         self._cycle += 1
         if self._cycle % self._n_sub == 0:
@@ -136,18 +216,17 @@ class MasterStation:
             if mean is not None:
                 energy = self.passivity.energy_out_j() if self.passivity is not None else 0.0
                 total = self.passivity.energy_total_j() if self.passivity is not None else 0.0
-                out["object_cmd"] = ObjectCommand(o_m=mean.o_m.tolist(),
-                                                  rotvec_m=mean.rotvec_Nm_Bm.tolist(),
+                out["object_cmd"] = ObjectCommand(o_m=mean.o_m, rotvec_m=mean.rotvec_Nm_Bm,
                                                   d_m=mean.d_m, energy_j=energy,
                                                   energy_total_j=total)
         if devices_ok:
             self._p_Nm = (list(thumb.p_Nm), list(index.p_Nm))
         if self._p_Nm is not None:  # no telemetry before both devices have reported
+            obj = self._obj.tolist()
             out["telemetry"] = MasterTelemetry(
                 p_Nm_thumb=self._p_Nm[0], p_Nm_index=self._p_Nm[1],
-                f_Nm_thumb=out["force_thumb"].f_Nm, f_Nm_index=out["force_index"].f_Nm,
-                o_m=self._o_m.tolist(), o_m_Ns=(self._o_m @ self._R_Nm_Ns).tolist(),
-                d_m=self._d_m,
+                f_Nm_thumb=f_thumb, f_Nm_index=f_index,
+                o_m=obj[0:3], o_m_Ns=obj[3:6], d_m=obj[6],
                 feedback_fresh=isinstance(fb, ObjectFeedback), fade=f,
                 passivity=self.passivity.telemetry() if self.passivity is not None else {})
         return out
@@ -164,51 +243,51 @@ class MasterStation:
         if key == self._fb_key:
             return
         self._fb_key = key
-        w_s = np.asarray(fb.w_s, dtype=float)
-        if w_s.shape != (6,) or not (np.all(np.isfinite(w_s)) and math.isfinite(fb.internal_force)
+        w_s = np.array(fb.w_s, _F64)
+        if w_s.shape != (6,) or not (all(map(math.isfinite, w_s.tolist()))
+                                     and math.isfinite(fb.internal_force)
                                      and math.isfinite(fb.energy_j)):
             self.dropped_feedback += 1
             _log.warning("dropped a non-finite or malformed slave feedback (seq %d)", fb.seq)
             return
         xi = fb.internal_force if self.cfg.internal_forces else 0.0
-        w = rotate_wrench(self._R_Nm_Ns, w_s)
-        self._smoother.set_target(np.concatenate([w, [max(xi, 0.0)]]))
+        target = self._target
+        rotate_wrench(self._R_Nm_Ns, w_s, target[:6])
+        target[6] = max(xi, 0.0)
+        self._smoother.set_target(target)
         self._feedback = fb
 
-    def _transparency(self, thumb: DeviceState, index: DeviceState) -> FingerForces:
-        """Virtual object, twist, walls and the backward mapping (telemanipulation §III)."""
-        cfg = self.cfg
-        p1, p2 = np.asarray(thumb.p_Nm, dtype=float), np.asarray(index.p_Nm, dtype=float)
-        mg = master_grasp(p1, p2)
-        self._o_m, self._d_m = mg.o_m, float(np.linalg.norm(p2 - p1))
-        self._averager.add(p1, p2)
-        twist = object_increment(mg, np.array(list(thumb.v_Nm) + list(index.v_Nm)))
-        f_wall = wall_force(tuple(mg.o_m.tolist()), tuple(twist[:3].tolist()), cfg.walls)
-        fb = self._smoother.step()
-        w_env = np.array([f_wall[0], f_wall[1], f_wall[2], 0.0, 0.0, 0.0])
-        return rendered_forces(mg, fb[:6], float(fb[6]), cfg.force_scale, cfg.max_force_n,
-                               w_env=w_env)
+    def _transparency(self, rows: np.ndarray) -> np.ndarray:
+        """Virtual object, twist, walls and the backward mapping (telemanipulation §III):
+        the (2, 3) forces requested for the device states ``rows`` (ROWS_*)."""
+        sm, av = self._smoother, self._averager
+        f_req_Nm = np.empty((2, 3))
+        transparency_forces(rows, sm.value, sm.increment, sm.left, av.sum_Nm, av.count,
+                            self._params, f_req_Nm, self._obj)
+        return f_req_Nm
 
-    def _passivity(self, forces: FingerForces, thumb: DeviceState,
-                   index: DeviceState) -> FingerForces:
+    def _passivity(self, f_req_Nm: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """THE place where forces leave the transparency layer (passivity/ plugs in here).
 
         The layer books the port energy of the last sample from the force each device really
         rendered (DeviceState.f_Nm) and its displacement, credits the packet of the newest
         feedback (a seq is credited once), and scales the forces to what it can pay; the
-        output is limited again.
+        output is limited again. Every row argument is a C-contiguous float64 (2, 3) array,
+        row 0 the thumb.
         """
         if self.passivity is None:
-            return forces
-        out = self.passivity.step(  # rows as lists: the layer works on plain floats
-            [forces.thumb.tolist(), forces.index.tolist()],
-            [thumb.p_Nm, index.p_Nm],
-            [thumb.v_Nm, index.v_Nm],
+            return f_req_Nm
+        out = self.passivity.step(
+            f_req_Nm,
+            rows[ROWS_P:ROWS_P + 2],
+            rows[ROWS_V:ROWS_V + 2],
             self._dt,
             packet=EnergyPacket.of(self._feedback),
-            f_held_Nm=[thumb.f_Nm, index.f_Nm],
+            f_held_Nm=rows[ROWS_F_HELD:ROWS_F_HELD + 2],
         )
-        return FingerForces(*limit_forces(out.f_Nm, self.cfg.max_force_n))
+        f_Nm = np.empty((2, 3))
+        limit_forces(out.f_Nm, self._max_force_n, f_Nm)
+        return f_Nm
 
     def _update_fade(self, healthy: bool) -> None:
         """Ramp toward 1 over ramp_in_s when healthy, toward 0 within fade_out_s otherwise."""

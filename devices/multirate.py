@@ -5,15 +5,20 @@
   (target − value at arrival) / N, so it never steps by more than one such increment.
 - :class:`ObjectAverager`: the virtual-object state sent to the slave is the mean over the
   master cycles since the last send.
+
+Both keep their state in arrays that the compiled kernels here update in place
+(:func:`smoother_step`, :func:`averager_add`), also from inside other kernels.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from mapping.virtual_object import MasterVirtualObject, master_virtual_object
+from mapping.jit import njit
+from mapping.virtual_object import MIN_SEPARATION, rotvec_onto_x
 
 
 def cycles_per_feedback(f_m: float, f_s: float) -> int:
@@ -23,28 +28,77 @@ def cycles_per_feedback(f_m: float, f_s: float) -> int:
     return max(1, math.floor(f_m / f_s + 1e-9))
 
 
+@njit(cache=True)
+def smoother_target(value: np.ndarray, increment: np.ndarray, left: np.ndarray,
+                    target: np.ndarray, n_cycles: int) -> None:
+    """increment = (target − value) / N, the step that reaches target in N cycles; left = N."""
+    for i in range(value.shape[0]):
+        increment[i] = (target[i] - value[i]) / n_cycles
+    left[0] = n_cycles
+
+
+@njit(cache=True)
+def smoother_step(value: np.ndarray, increment: np.ndarray, left: np.ndarray) -> None:
+    """value += increment while cycles are left (then the target is held)."""
+    if left[0] > 0:
+        for i in range(value.shape[0]):
+            value[i] += increment[i]
+        left[0] -= 1
+
+
+@njit(cache=True)
+def averager_add(sum_Nm: np.ndarray, count: np.ndarray, p_Nm: np.ndarray) -> None:
+    """sum_Nm += p_Nm (2, 3) fingertips of one cycle; count += 1."""
+    for i in range(2):
+        for j in range(3):
+            sum_Nm[i, j] += p_Nm[i, j]
+    count[0] += 1
+
+
+@njit(cache=True)
+def averager_take(sum_Nm: np.ndarray, count: np.ndarray, out: np.ndarray) -> None:
+    """out = [o_m; p2 − p1; d_m] of the mean fingertips p1, p2 (telemanipulation §IV); resets.
+
+    o_m = (p1 + p2) / 2 is the mean of the per-cycle centres, d_m = ‖p2 − p1‖.
+    """
+    n = count[0]
+    for j in range(3):
+        a, b = sum_Nm[0, j] / n, sum_Nm[1, j] / n
+        out[j] = 0.5 * (a + b)
+        out[3 + j] = b - a
+        sum_Nm[0, j] = sum_Nm[1, j] = 0.0
+    out[6] = math.sqrt(out[3] * out[3] + out[4] * out[4] + out[5] * out[5])
+    count[0] = 0
+
+
 class FeedbackSmoother:
     """Linear ramp from the current value to the newest target over N master cycles."""
 
     def __init__(self, n_cycles: int, size: int) -> None:
         if n_cycles < 1:
             raise ValueError(f"n_cycles must be >= 1, got {n_cycles}")
-        self.n_cycles = n_cycles
+        self.n_cycles = int(n_cycles)
+        # state, updated in place by the kernels
         self.value = np.zeros(size)
-        self._increment = np.zeros(size)
-        self._left = 0
+        self.increment = np.zeros(size)
+        self.left = np.zeros(1, dtype=np.int64)  # cycles left to the target
 
     def set_target(self, target: np.ndarray) -> None:
         """A new feedback arrived: reach it in N cycles from where the value is now."""
-        self._increment = (np.asarray(target, dtype=float) - self.value) / self.n_cycles
-        self._left = self.n_cycles
+        smoother_target(self.value, self.increment, self.left, target, self.n_cycles)
 
     def step(self) -> np.ndarray:
         """Advance one master cycle; the value to render this cycle."""
-        if self._left > 0:
-            self.value = self.value + self._increment
-            self._left -= 1
+        smoother_step(self.value, self.increment, self.left)
         return self.value
+
+
+class MeanObject(NamedTuple):
+    """The mean virtual object sent to the slave (ObjectCommand fields), {N_m}."""
+
+    o_m: list[float]  # centre, m
+    rotvec_Nm_Bm: list[float]  # orientation of {B_m} (mapping/virtual_object.py), rad
+    d_m: float  # opening, m
 
 
 class ObjectAverager:
@@ -56,22 +110,22 @@ class ObjectAverager:
     """
 
     def __init__(self) -> None:
-        self._reset()
+        # state, updated in place by the kernels
+        self.sum_Nm = np.zeros((2, 3))  # row 0 thumb (p1), row 1 index (p2)
+        self.count = np.zeros(1, dtype=np.int64)
+        self._mean = np.zeros(7)  # [o_m; p2 − p1; d_m] of the last take
 
-    def _reset(self) -> None:
-        self._p1 = np.zeros(3)
-        self._p2 = np.zeros(3)
-        self._n = 0
+    def add(self, p_Nm: np.ndarray) -> None:
+        """Add this cycle's fingertips, a (2, 3) array (row 0 thumb, row 1 index)."""
+        averager_add(self.sum_Nm, self.count, p_Nm)
 
-    def add(self, p1: np.ndarray, p2: np.ndarray) -> None:
-        self._p1 += p1
-        self._p2 += p2
-        self._n += 1
-
-    def take(self) -> MasterVirtualObject | None:
+    def take(self) -> MeanObject | None:
         """The mean virtual object since the last take (None when nothing was added)."""
-        if self._n == 0:
+        if self.count[0] == 0:
             return None
-        vo = master_virtual_object(self._p1 / self._n, self._p2 / self._n)
-        self._reset()
-        return vo
+        averager_take(self.sum_Nm, self.count, self._mean)
+        mean = self._mean.tolist()
+        if not mean[6] >= MIN_SEPARATION:
+            raise ValueError(f"the mean fingertips coincide or are not finite: no {{B_m}} axis "
+                             f"(distance {mean[6]:.3g})")
+        return MeanObject(mean[:3], rotvec_onto_x(self._mean[3:6]).tolist(), mean[6])

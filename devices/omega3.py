@@ -11,6 +11,10 @@ p⁺ = p + h v⁺. With f_motor + m_d g = 0 the work the finger does on the devi
 f_th · h v⁺, is ≥ the change of the device's kinetic energy, so the simulated device never
 creates energy. The motor force is τ = Jᵀ f saturated per motor by scaling all three torques
 together, which keeps the force direction.
+
+The step is the kernel :func:`mechanism_step` on float64 arrays: the state ``x`` (MX_*:
+p_D, v_D and the thimble force) and the constants ``mp`` (MP_*, built by
+:func:`mechanism_params`); :class:`Omega3Mechanism` holds both.
 """
 
 from __future__ import annotations
@@ -18,10 +22,32 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from devices.config import DeviceConfig
-from devices.delta import Vec3, joint_torques, leg_terms
+from devices.delta import (
+    LT_SIZE,
+    SINGULAR,
+    Unreachable,
+    Vec3,
+    joint_torques_into,
+    leg_terms,
+    leg_terms_into,
+    unreachable,
+)
+from mapping.jit import njit
 
 ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+#: Mechanism state x: effector position, velocity ({D}) and the force the finger applied on
+#: the device over the last step.
+MX_P, MX_V, MX_THIMBLE, MX_SIZE = 0, 3, 6, 9
+#: Mechanism constants mp: delta geometry (5), moving mass, viscous, brake damping, Coulomb,
+#: gravity g_D (3), end-stop radius and half height, end-stop stiffness and damping, τ_max.
+(MP_GEOMETRY, MP_MASS, MP_VISCOUS, MP_BRAKE, MP_COULOMB, MP_G, MP_STOP_R, MP_STOP_Z,
+ MP_STOP_K, MP_STOP_C, MP_TAU_MAX, MP_SIZE) = (0, 5, 6, 7, 8, 9, 12, 13, 14, 15, 16, 17)
+#: motor_force_into output: force f_D (3), torques τ (3), scale s, then room for the leg terms.
+MF_F, MF_TAU, MF_SCALE, MF_LT, MF_SIZE = 0, 3, 6, 7, 7 + 3 * LT_SIZE
 
 
 class FingerLoad(NamedTuple):
@@ -33,6 +59,11 @@ class FingerLoad(NamedTuple):
     p_target: Vec3
     v_target: Vec3
 
+    def as_array(self) -> np.ndarray:
+        """(m_f, k, c, p_target, v_target) as the float64 array of 9 the kernels take."""
+        return np.array((self.mass_kg, self.stiffness_n_per_m, self.damping_ns_per_m,
+                         *self.p_target, *self.v_target), dtype=np.float64)
+
 
 class MotorForce(NamedTuple):
     """Force the motors actually produce for a requested force."""
@@ -42,84 +73,189 @@ class MotorForce(NamedTuple):
     scale: float  # ≤ 1; < 1 when a motor torque saturated
 
 
-def saturate_torques(tau: Vec3, tau_max: float) -> float:
-    """Common scale s ≤ 1 with max_i |s τ_i| ≤ τ_max (scaling all torques keeps f's direction)."""
-    peak = max(abs(tau[0]), abs(tau[1]), abs(tau[2]))
-    return tau_max / peak if peak > tau_max else 1.0
+@njit(cache=True)
+def kernel_array(a: np.ndarray) -> np.ndarray:
+    """A copy of a allocated by numba: kernels take it as it is, where an array numpy
+    allocated gets a runtime wrapper allocated (and freed) at every kernel call."""
+    return a.copy()
+
+
+@njit(cache=True)
+def kernel_slice(a: np.ndarray, start: int, stop: int) -> np.ndarray:
+    """The view a[start:stop] of a kernel_array, made by numba so that it is one too."""
+    return a[start:stop]
+
+
+def mechanism_params(cfg: DeviceConfig, g_D: Vec3) -> np.ndarray:
+    """The constants array mp (MP_*) of a device with gravity g_D (m/s², {D})."""
+    mp = np.empty(MP_SIZE)
+    mp[MP_GEOMETRY:MP_GEOMETRY + 5] = cfg.geometry
+    mp[MP_MASS] = cfg.moving_mass_kg
+    mp[MP_VISCOUS] = cfg.viscous_ns_per_m
+    mp[MP_BRAKE] = cfg.brake_damping_ns_per_m
+    mp[MP_COULOMB] = cfg.coulomb_n
+    mp[MP_G:MP_G + 3] = g_D
+    mp[MP_STOP_R] = cfg.workspace_radius_m + cfg.endstop_margin_m
+    mp[MP_STOP_Z] = 0.5 * cfg.workspace_height_m + cfg.endstop_margin_m
+    mp[MP_STOP_K] = cfg.endstop_stiffness_n_per_m
+    mp[MP_STOP_C] = cfg.endstop_damping_ns_per_m
+    mp[MP_TAU_MAX] = cfg.max_torque_nm
+    return mp
+
+
+@njit(cache=True)
+def motor_force_into(mp: np.ndarray, x: np.ndarray, fx: float, fy: float, fz: float,
+                     out: np.ndarray, at: int) -> int:
+    """Motor torques τ = Jᵀ f at the pose in x, saturated keeping the force direction.
+
+    Common scale s = τ_max / max_i |τ_i| if that is < 1 (scaling all torques keeps f's
+    direction); out[at + MF_*] = s f, s τ, s (and the leg terms, as scratch). Returns −1, or
+    the failure code of the delta kernels.
+    """
+    g = MP_GEOMETRY
+    code = leg_terms_into(mp[g], mp[g + 1], mp[g + 2], mp[g + 3], x[MX_P], x[MX_P + 1],
+                          x[MX_P + 2] - mp[g + 4], out, at + MF_LT)
+    if code >= 0:
+        return code
+    t = at + MF_TAU
+    if not joint_torques_into(out, at + MF_LT, fx, fy, fz, out, t):
+        return SINGULAR
+    tau_max = mp[MP_TAU_MAX]
+    peak = max(abs(out[t]), abs(out[t + 1]), abs(out[t + 2]))
+    sc = tau_max / peak if peak > tau_max else 1.0
+    out[at + MF_F] = sc * fx
+    out[at + MF_F + 1] = sc * fy
+    out[at + MF_F + 2] = sc * fz
+    out[t] = sc * out[t]
+    out[t + 1] = sc * out[t + 1]
+    out[t + 2] = sc * out[t + 2]
+    out[at + MF_SCALE] = sc
+    return -1
+
+
+@njit(cache=True)
+def _endstop_force(mp: np.ndarray, x: np.ndarray) -> tuple[float, float, float]:
+    """Stiff spring-damper outside the mechanical stops (a cylinder around the workspace)."""
+    px, py, pz = x[MX_P], x[MX_P + 1], x[MX_P + 2]
+    vx, vy, vz = x[MX_V], x[MX_V + 1], x[MX_V + 2]
+    k, c, stop_r, stop_z = mp[MP_STOP_K], mp[MP_STOP_C], mp[MP_STOP_R], mp[MP_STOP_Z]
+    fx = fy = fz = 0.0
+    r = math.hypot(px, py)
+    if r > stop_r:
+        nx, ny = px / r, py / r
+        vn = vx * nx + vy * ny
+        fn = -k * (r - stop_r)
+        fn -= c * vn
+        fx, fy = fn * nx, fn * ny
+    if abs(pz) > stop_z:
+        sgn = 1.0 if pz > 0.0 else -1.0
+        fz = -sgn * (k * (abs(pz) - stop_z) + c * sgn * vz)
+    return fx, fy, fz
+
+
+@njit(cache=True)
+def mechanism_step(mp: np.ndarray, x: np.ndarray, h: float, fmx: float, fmy: float,
+                   fmz: float, finger_D: np.ndarray, at: int, has_finger: bool,
+                   brake: bool) -> None:
+    """Advance x by h seconds under the motor force f_m (N, {D}), the finger and the brake.
+
+    finger_D[at:at + 9] = (m_f, k, c, p_t (3), v_t (3)) in {D}, used when has_finger; in
+    brake the motors add their shorted-winding damping.
+    """
+    m_d = mp[MP_MASS]
+    px, py, pz = x[MX_P], x[MX_P + 1], x[MX_P + 2]
+    vx, vy, vz = x[MX_V], x[MX_V + 1], x[MX_V + 2]
+    fs0, fs1, fs2 = _endstop_force(mp, x)
+    b = mp[MP_VISCOUS] + (mp[MP_BRAKE] if brake else 0.0)
+    if has_finger:
+        m = m_d + finger_D[at]
+        k, c = finger_D[at + 1], finger_D[at + 2]
+        pt0, pt1, pt2 = finger_D[at + 3], finger_D[at + 4], finger_D[at + 5]
+        vt0, vt1, vt2 = finger_D[at + 6], finger_D[at + 7], finger_D[at + 8]
+        b += c
+    else:
+        m, k, c = m_d, 0.0, 0.0
+        pt0, pt1, pt2 = px, py, pz
+        vt0 = vt1 = vt2 = 0.0
+    hd = h / (m + h * b)
+    g0, g1, g2 = mp[MP_G], mp[MP_G + 1], mp[MP_G + 2]
+    w0 = m / h * vx + fmx + m_d * g0 + fs0 + k * (pt0 - px) + c * vt0
+    w1 = m / h * vy + fmy + m_d * g1 + fs1 + k * (pt1 - py) + c * vt1
+    w2 = m / h * vz + fmz + m_d * g2 + fs2 + k * (pt2 - pz) + c * vt2
+    keep = hd
+    coulomb = mp[MP_COULOMB]
+    if coulomb > 0.0:
+        speed = hd * math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+        slip = hd * coulomb
+        keep = 0.0 if speed <= slip else hd * (1.0 - slip / speed)
+    vn0, vn1, vn2 = keep * w0, keep * w1, keep * w2
+    if has_finger:
+        mf = finger_D[at] / h
+        x[MX_THIMBLE] = k * (pt0 - px) + c * (vt0 - vn0) - mf * (vn0 - vx)
+        x[MX_THIMBLE + 1] = k * (pt1 - py) + c * (vt1 - vn1) - mf * (vn1 - vy)
+        x[MX_THIMBLE + 2] = k * (pt2 - pz) + c * (vt2 - vn2) - mf * (vn2 - vz)
+    else:
+        x[MX_THIMBLE] = x[MX_THIMBLE + 1] = x[MX_THIMBLE + 2] = 0.0
+    x[MX_V] = vn0
+    x[MX_V + 1] = vn1
+    x[MX_V + 2] = vn2
+    x[MX_P] = px + h * vn0
+    x[MX_P + 1] = py + h * vn1
+    x[MX_P + 2] = pz + h * vn2
 
 
 class Omega3Mechanism:
-    """Physical state (position, velocity in {D}) of one simulated Omega.3 and its step."""
+    """Physical state (position, velocity in {D}) of one simulated Omega.3 as arrays x, mp.
 
-    def __init__(self, cfg: DeviceConfig, g_D: Vec3, p0_D: Vec3 = ZERO) -> None:
+    x and mp hold the state (MX_*) and the constants (MP_*) at their front. An owner that keeps
+    its own after them (the driver, devices/sdk.py) passes its arrays, so that one pair of
+    arrays feeds its kernels; by default they are new, of MX_SIZE and MP_SIZE.
+    """
+
+    def __init__(self, cfg: DeviceConfig, g_D: Vec3, p0_D: Vec3 = ZERO,
+                 x: np.ndarray | None = None, mp: np.ndarray | None = None) -> None:
         self.cfg = cfg
-        self.p_D: Vec3 = tuple(float(x) for x in p0_D)
-        self.v_D: Vec3 = ZERO
-        self.thimble_force_D: Vec3 = ZERO  # force the finger applied to the device last step
-        self._g_D = g_D
-        self._stop_r = cfg.workspace_radius_m + cfg.endstop_margin_m
-        self._stop_z = 0.5 * cfg.workspace_height_m + cfg.endstop_margin_m
+        self.mp = kernel_array(np.empty(MP_SIZE)) if mp is None else mp
+        self.mp[:MP_SIZE] = mechanism_params(cfg, g_D)
+        self.x = kernel_array(np.zeros(MX_SIZE)) if x is None else x
+        self.x[:MX_SIZE] = 0.0
+        self.x[MX_P:MX_P + 3] = p0_D
         leg_terms(cfg.geometry, self.p_D)  # raises Unreachable for a bad start pose
+
+    @property
+    def p_D(self) -> Vec3:
+        """Effector position, m, {D}."""
+        return tuple(self.x[MX_P:MX_P + 3].tolist())
+
+    @p_D.setter
+    def p_D(self, p: Vec3) -> None:
+        self.x[MX_P:MX_P + 3] = p
+
+    @property
+    def v_D(self) -> Vec3:
+        """Effector velocity, m/s, {D}."""
+        return tuple(self.x[MX_V:MX_V + 3].tolist())
+
+    @v_D.setter
+    def v_D(self, v: Vec3) -> None:
+        self.x[MX_V:MX_V + 3] = v
+
+    @property
+    def thimble_force_D(self) -> Vec3:
+        """Force the finger applied to the device over the last step, N, {D}."""
+        return tuple(self.x[MX_THIMBLE:MX_THIMBLE + 3].tolist())
 
     def motor_force(self, f_D: Vec3) -> MotorForce:
         """Motor torques τ = Jᵀ f at the current pose, saturated keeping the force direction."""
-        tau = joint_torques(leg_terms(self.cfg.geometry, self.p_D), f_D)
-        s = saturate_torques(tau, self.cfg.max_torque_nm)
-        return MotorForce((s * f_D[0], s * f_D[1], s * f_D[2]),
-                          (s * tau[0], s * tau[1], s * tau[2]), s)
+        out = np.empty(MF_SIZE)
+        code = motor_force_into(self.mp, self.x, float(f_D[0]), float(f_D[1]), float(f_D[2]),
+                                out, 0)
+        if code >= 0:
+            raise self.unreachable(code)
+        o = out.tolist()
+        return MotorForce(tuple(o[MF_F:MF_F + 3]), tuple(o[MF_TAU:MF_TAU + 3]), o[MF_SCALE])
 
-    def _endstop_force(self) -> Vec3:
-        """Stiff spring-damper outside the mechanical stops (a cylinder around the workspace)."""
-        cfg = self.cfg
-        (x, y, z), (vx, vy, vz) = self.p_D, self.v_D
-        fx = fy = fz = 0.0
-        r = math.hypot(x, y)
-        if r > self._stop_r:
-            nx, ny = x / r, y / r
-            vn = vx * nx + vy * ny
-            fn = -cfg.endstop_stiffness_n_per_m * (r - self._stop_r)
-            fn -= cfg.endstop_damping_ns_per_m * vn
-            fx, fy = fn * nx, fn * ny
-        if abs(z) > self._stop_z:
-            sgn = 1.0 if z > 0.0 else -1.0
-            fz = -sgn * (cfg.endstop_stiffness_n_per_m * (abs(z) - self._stop_z)
-                         + cfg.endstop_damping_ns_per_m * sgn * vz)
-        return (fx, fy, fz)
-
-    def step(self, h: float, f_motor_D: Vec3, finger: FingerLoad | None, brake: bool) -> None:
-        """Advance by h seconds under the motor force, the finger and (in brake) motor damping."""
-        cfg = self.cfg
-        m_d = cfg.moving_mass_kg
-        p, v = self.p_D, self.v_D
-        fs = self._endstop_force()
-        g = self._g_D
-        b = cfg.viscous_ns_per_m + (cfg.brake_damping_ns_per_m if brake else 0.0)
-        if finger is None:
-            m, k, c, pt, vt = m_d, 0.0, 0.0, p, ZERO
-        else:
-            m = m_d + finger.mass_kg
-            k, c = finger.stiffness_n_per_m, finger.damping_ns_per_m
-            pt, vt = finger.p_target, finger.v_target
-            b += c
-        hd = h / (m + h * b)
-        fm = f_motor_D
-        w0 = m / h * v[0] + fm[0] + m_d * g[0] + fs[0] + k * (pt[0] - p[0]) + c * vt[0]
-        w1 = m / h * v[1] + fm[1] + m_d * g[1] + fs[1] + k * (pt[1] - p[1]) + c * vt[1]
-        w2 = m / h * v[2] + fm[2] + m_d * g[2] + fs[2] + k * (pt[2] - p[2]) + c * vt[2]
-        keep = hd
-        if cfg.coulomb_n > 0.0:
-            speed = hd * math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
-            slip = hd * cfg.coulomb_n
-            keep = 0.0 if speed <= slip else hd * (1.0 - slip / speed)
-        vn: Vec3 = (keep * w0, keep * w1, keep * w2)
-        if finger is None:
-            self.thimble_force_D = ZERO
-        else:
-            mf = finger.mass_kg / h
-            self.thimble_force_D = (
-                k * (pt[0] - p[0]) + c * (vt[0] - vn[0]) - mf * (vn[0] - v[0]),
-                k * (pt[1] - p[1]) + c * (vt[1] - vn[1]) - mf * (vn[1] - v[1]),
-                k * (pt[2] - p[2]) + c * (vt[2] - vn[2]) - mf * (vn[2] - v[2]),
-            )
-        self.v_D = vn
-        self.p_D = (p[0] + h * vn[0], p[1] + h * vn[1], p[2] + h * vn[2])
+    def unreachable(self, code: int) -> Unreachable:
+        """The error for a failure code of the delta kernels at the current pose."""
+        p = self.p_D
+        return unreachable(code, (p[0], p[1], p[2] - self.cfg.geometry.centre_depth_m))

@@ -15,16 +15,18 @@ workspace, fingertips ≥ 1 mm apart) raises :class:`TraceError` naming the row 
 
 from __future__ import annotations
 
-import bisect
 import csv
 import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
+
 from devices.config import FINGERS, Keyframe, MasterConfig, OperatorConfig
-from devices.omega3 import ZERO, FingerLoad, Vec3
+from devices.omega3 import Vec3, kernel_array
 from devices.sdk import Pose, in_workspace
+from mapping.jit import njit
 
 #: Columns of an operator trace CSV (t in s, fingertip targets in m, {N_m}).
 TRACE_COLUMNS = ("t", "thumb_x", "thumb_y", "thumb_z", "index_x", "index_y", "index_z")
@@ -36,6 +38,40 @@ class TraceError(ValueError):
     """An invalid operator trace; the message names the CSV line or the keyframe."""
 
 
+@njit(cache=True)
+def min_jerk_into(waypoints: np.ndarray, t: float, out: np.ndarray, at: int) -> None:
+    """Trace point (m) and velocity (m/s) at time t into out[at:at + 3], out[at + 3:at + 6].
+
+    waypoints: rows (t_i, p_i) one after the other. p(s) = p0 + (p1 − p0)(10 s³ − 15 s⁴ + 6 s⁵)
+    on the segment around t, holding the first/last waypoint before/after them.
+    """
+    n = waypoints.shape[0] // 4
+    i, hi = 0, n  # bisect right: the waypoints before i have t_i <= t
+    while i < hi:
+        mid = (i + hi) // 2
+        if t < waypoints[4 * mid]:
+            hi = mid
+        else:
+            i = mid + 1
+    if i == 0 or i == n:
+        j = 0 if i == 0 else 4 * (n - 1)
+        for c in range(3):
+            out[at + c] = waypoints[j + 1 + c]
+            out[at + 3 + c] = 0.0
+        return
+    w0, w1 = 4 * (i - 1), 4 * i
+    t0, dur = waypoints[w0], waypoints[w1] - waypoints[w0]
+    s = (t - t0) / dur
+    s2 = s * s
+    shape = s2 * s * (10.0 + s * (-15.0 + 6.0 * s))
+    rate = s2 * (30.0 + s * (-60.0 + 30.0 * s)) / dur
+    for c in range(3):
+        a = waypoints[w0 + 1 + c]
+        d = waypoints[w1 + 1 + c] - a
+        out[at + c] = a + shape * d
+        out[at + 3 + c] = rate * d
+
+
 class FingerTrace:
     """Minimum-jerk path through the waypoints (t_i, p_i) of one fingertip, {N_m}."""
 
@@ -44,24 +80,17 @@ class FingerTrace:
             raise TraceError("a trace needs at least one waypoint and one point per time")
         self.t = [float(x) for x in t]
         self.p = [tuple(float(c) for c in q) for q in p]
+        #: The rows (t_i, p_i) one after the other, as min_jerk_into takes them.
+        self.waypoints = kernel_array(np.array(
+            [v for ti, pi in zip(self.t, self.p, strict=True) for v in (ti, *pi)]))
+        self._out = kernel_array(np.empty(6))
+        self.at(self.t[0])  # compile (or load) the kernel now
 
     def at(self, t: float) -> tuple[Vec3, Vec3]:
         """Target position (m) and velocity (m/s) at time t."""
-        ts = self.t
-        i = bisect.bisect_right(ts, t)
-        if i == 0:
-            return self.p[0], ZERO
-        if i == len(ts):
-            return self.p[-1], ZERO
-        t0, dur = ts[i - 1], ts[i] - ts[i - 1]
-        s = (t - t0) / dur
-        s2 = s * s
-        shape = s2 * s * (10.0 + s * (-15.0 + 6.0 * s))
-        rate = s2 * (30.0 + s * (-60.0 + 30.0 * s)) / dur
-        a, b = self.p[i - 1], self.p[i]
-        d = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
-        return ((a[0] + shape * d[0], a[1] + shape * d[1], a[2] + shape * d[2]),
-                (rate * d[0], rate * d[1], rate * d[2]))
+        min_jerk_into(self.waypoints, float(t), self._out, 0)
+        o = self._out.tolist()
+        return (o[0], o[1], o[2]), (o[3], o[4], o[5])
 
 
 class ScriptedTrace(NamedTuple):
@@ -145,13 +174,9 @@ def operator_trace(op: OperatorConfig, master: MasterConfig) -> ScriptedTrace:
 
 
 class ScriptedOperator:
-    """One fingertip: its trace and impedance, giving the finger load on the thimble at t."""
+    """One fingertip: its trace and impedance; the load on the thimble at t is
+    FingerLoad(*impedance, *trace.at(t))."""
 
     def __init__(self, trace: FingerTrace, cfg: OperatorConfig) -> None:
         self.trace = trace
-        self._imp = (cfg.mass_kg, cfg.stiffness_n_per_m, cfg.damping_ns_per_m)
-
-    def load(self, t: float) -> FingerLoad:
-        """Finger mass, stiffness, damping and trace point/velocity at time t ({N_m})."""
-        p, v = self.trace.at(t)
-        return FingerLoad(self._imp[0], self._imp[1], self._imp[2], p, v)
+        self.impedance = (cfg.mass_kg, cfg.stiffness_n_per_m, cfg.damping_ns_per_m)

@@ -4,29 +4,61 @@ An axis-aligned box in {N_m}; outside a face the wall is a unilateral spring-dam
 f_j = −k (p_j − upper_j) − b v_j beyond the upper face (and mirrored below the lower one),
 never pulling toward the wall, and the total force is limited in magnitude keeping its
 direction, so the rendered wall force stays within the device limits.
+
+The box is a constants array (WB_*, :func:`wall_params`) for the compiled force law.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from devices.config import WallsConfig
-from devices.omega3 import ZERO, Vec3
+from mapping.jit import njit
+
+WB_LOWER = 0  # lower faces (3), m, {N_m}
+WB_UPPER = 3  # upper faces (3), m, {N_m}
+WB_K = 6  # stiffness, N/m
+WB_B = 7  # damping, N·s/m
+WB_MAX = 8  # magnitude limit of the total force, N
+WB_ENABLED = 9  # 1.0 when the walls act, 0.0 when disabled
+WB_SIZE = 10
 
 
-def wall_force(p_Nm: Vec3, v_Nm: Vec3, cfg: WallsConfig) -> Vec3:
+def wall_params(cfg: WallsConfig) -> np.ndarray:
+    """The constants array box (WB_*) of the walls in cfg."""
+    box = np.empty(WB_SIZE)
+    box[WB_LOWER:WB_LOWER + 3] = cfg.lower_Nm
+    box[WB_UPPER:WB_UPPER + 3] = cfg.upper_Nm
+    box[WB_K] = cfg.stiffness_n_per_m
+    box[WB_B] = cfg.damping_ns_per_m
+    box[WB_MAX] = cfg.max_force_n
+    box[WB_ENABLED] = 1.0 if cfg.enabled else 0.0
+    return box
+
+
+@njit(cache=True)
+def _face_force(p: float, v: float, lower: float, upper: float, k: float, b: float) -> float:
+    """One axis of the law: a unilateral spring-damper beyond the upper or the lower face."""
+    over, under = p - upper, lower - p
+    if over > 0.0:
+        return min(-k * over - b * v, 0.0)
+    if under > 0.0:
+        return max(k * under - b * v, 0.0)
+    return 0.0
+
+
+@njit(cache=True)
+def wall_force(p_Nm: np.ndarray, v_Nm: np.ndarray, box: np.ndarray) -> tuple[float, float, float]:
     """Force the walls apply to a point at p_Nm moving at v_Nm (N, {N_m}); zero inside."""
-    if not cfg.enabled:
-        return ZERO
-    k, b = cfg.stiffness_n_per_m, cfg.damping_ns_per_m
-    f = [0.0, 0.0, 0.0]
-    for j in range(3):
-        over = p_Nm[j] - cfg.upper_Nm[j]
-        under = cfg.lower_Nm[j] - p_Nm[j]
-        if over > 0.0:
-            f[j] = min(-k * over - b * v_Nm[j], 0.0)
-        elif under > 0.0:
-            f[j] = max(k * under - b * v_Nm[j], 0.0)
-    n = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
-    s = cfg.max_force_n / n if n > cfg.max_force_n else 1.0
-    return (s * f[0], s * f[1], s * f[2])
+    if box[WB_ENABLED] == 0.0:
+        return 0.0, 0.0, 0.0
+    k, b = box[WB_K], box[WB_B]
+    lo, hi = WB_LOWER, WB_UPPER
+    fx = _face_force(p_Nm[0], v_Nm[0], box[lo], box[hi], k, b)
+    fy = _face_force(p_Nm[1], v_Nm[1], box[lo + 1], box[hi + 1], k, b)
+    fz = _face_force(p_Nm[2], v_Nm[2], box[lo + 2], box[hi + 2], k, b)
+    n = math.sqrt(fx * fx + fy * fy + fz * fz)
+    s = box[WB_MAX] / n if n > box[WB_MAX] else 1.0
+    return s * fx, s * fy, s * fz

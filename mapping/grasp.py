@@ -12,13 +12,13 @@ grasps have dimension 3 (G is 6 × 3nc). The dimension is inferred from ``contac
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
+from mapping.jit import njit
 from mapping.linalg import (
     DEFAULT_RTOL,
     null_space,
@@ -29,32 +29,38 @@ from mapping.linalg import (
     svd,
 )
 
-# Moment rows of G_i = [I; [r_i ×]] as (row, force component, r component, sign):
-# [r×] = [[0, −rz, ry], [rz, 0, −rx], [−ry, rx, 0]]; planar: m_z = −r_y f_x + r_x f_y.
-_MOMENT_PATTERN = {
-    3: ((3, 1, 2, -1), (3, 2, 1, 1), (4, 0, 2, 1), (4, 2, 0, -1), (5, 0, 1, -1), (5, 1, 0, 1)),
-    2: ((2, 0, 1, -1), (2, 1, 0, 1)),
-}
 
+@njit(cache=True)
+def grasp_matrix_kernel(p: np.ndarray, o: np.ndarray) -> np.ndarray:
+    """G = [G_1 … G_nc], G_i = [I; [r_i ×]], r_i = p_i − o; planar G_i = [I₂; (−r_iy, r_ix)].
 
-@functools.lru_cache(maxsize=32)
-def _grasp_pattern(nc: int, d: int):
-    """Flat indices of the ones and of the moment entries of G, their sources in r and signs."""
-    cols = d * nc
-    i = np.arange(nc)
-    ones = np.concatenate([k * cols + i * d + k for k in range(d)])
-    pattern = _MOMENT_PATTERN[d]
-    target = np.concatenate([row * cols + i * d + comp for row, comp, _, _ in pattern])
-    source = np.concatenate([i * d + src for _, _, src, _ in pattern])
-    sign = np.repeat([float(sg) for *_, sg in pattern], nc)
-    return ones, target, source, sign
+    [r×] = [[0, −rz, ry], [rz, 0, −rx], [−ry, rx, 0]] (hybrid-closure eq. 1).
+    """
+    nc, d = p.shape
+    G = np.zeros((d * (d + 1) // 2, d * nc))
+    for i in range(nc):
+        c = d * i
+        for k in range(d):
+            G[k, c + k] = 1.0
+        if d == 3:
+            rx, ry, rz = p[i, 0] - o[0], p[i, 1] - o[1], p[i, 2] - o[2]
+            G[3, c + 1], G[3, c + 2] = -rz, ry
+            G[4, c], G[4, c + 2] = rz, -rx
+            G[5, c], G[5, c + 1] = -ry, rx
+        else:
+            G[2, c], G[2, c + 1] = -(p[i, 1] - o[1]), p[i, 0] - o[0]
+    return G
 
 
 def _contact_points(contact_points: np.ndarray, object_center: np.ndarray, check_finite: bool):
-    p = require_finite("contact_points", contact_points) if check_finite else contact_points
+    if check_finite:
+        p = require_finite("contact_points", contact_points)
+        o = require_finite("object_center", object_center)
+    else:
+        p = np.asarray(contact_points, dtype=float)
+        o = np.asarray(object_center, dtype=float)
     if p.ndim != 2 or p.shape[0] < 1 or p.shape[1] not in (2, 3):
         raise ValueError(f"contact_points must have shape (nc, 2) or (nc, 3), got {p.shape}")
-    o = require_finite("object_center", object_center) if check_finite else object_center
     if o.shape != (p.shape[1],):
         raise ValueError(f"object_center must have shape ({p.shape[1]},), got {o.shape}")
     return p, o
@@ -70,12 +76,7 @@ def grasp_matrix(
     caller has checked).
     """
     p, o = _contact_points(contact_points, object_center, check_finite)
-    nc, d = p.shape
-    ones, target, source, sign = _grasp_pattern(nc, d)
-    G = np.zeros(d * (d + 1) // 2 * d * nc)
-    G[ones] = 1.0
-    G[target] = (p - o).ravel()[source] * sign
-    return G.reshape(-1, d * nc)
+    return grasp_matrix_kernel(np.ascontiguousarray(p), np.ascontiguousarray(o))
 
 
 def stack_jacobians(
@@ -100,32 +101,33 @@ def stack_jacobians(
 
 
 def _compliance(k: np.ndarray | float, n: int, name: str) -> np.ndarray:
-    """Inverse of a stiffness given as an SPD matrix, a positive diagonal or a scalar.
-
-    Returns a scalar (0-d) or the diagonal (1-D) for such input, else the (n, n) inverse.
-    """
+    """(n, n) inverse of a stiffness given as an SPD matrix, a positive diagonal or a scalar."""
     if isinstance(k, float | int):  # the common case, without numpy's per-call overhead
         if not math.isfinite(k):
             raise ValueError(f"{name} contains NaN or inf")
         if k <= 0.0:
             raise ValueError(f"{name} must be positive, got {float(k)}")
-        return 1.0 / k
+        return np.eye(n) / k
     a = require_finite(name, k)
     if a.ndim == 0:
         if a <= 0.0:
             raise ValueError(f"{name} must be positive, got {float(a)}")
-        return 1.0 / a
+        return np.eye(n) / a
     if a.ndim == 1:
         if a.shape != (n,) or (a <= 0.0).any():
             raise ValueError(f"{name} as a diagonal must hold {n} positive stiffnesses")
-        return 1.0 / a
+        return np.diag(1.0 / a)
     if a.shape != (n, n):
         raise ValueError(f"{name} must be ({n}, {n}), a length-{n} diagonal or a scalar")
     return spd_inverse(a, name)
 
 
-def _is_matrix(c: np.ndarray | float) -> bool:
-    return not isinstance(c, float) and c.ndim == 2
+@njit(cache=True)
+def compliance_kernel(J: np.ndarray, Cc: np.ndarray, Cq: np.ndarray) -> np.ndarray:
+    """C = Cc + J Cq Jᵀ with the contact and joint compliances Cc = Kc⁻¹, Cq = Kq⁻¹ (BLAS)."""
+    C = J @ Cq @ J.T
+    C += Cc
+    return C
 
 
 def contact_compliance(J: np.ndarray, Kc: np.ndarray | float, Kq: np.ndarray | float) -> np.ndarray:
@@ -137,13 +139,8 @@ def contact_compliance(J: np.ndarray, Kc: np.ndarray | float, Kq: np.ndarray | f
     if J.ndim != 2:
         raise ValueError(f"J must be a matrix, got shape {J.shape}")
     nl, nq = J.shape
-    Cc = _compliance(Kc, nl, "Kc")
-    Cq = _compliance(Kq, nq, "Kq")
-    C = J @ Cq @ J.T if _is_matrix(Cq) else (J * Cq) @ J.T
-    if not _is_matrix(Cc):
-        C.ravel()[:: nl + 1] += Cc
-        return C
-    return C + Cc
+    return compliance_kernel(np.ascontiguousarray(J), _compliance(Kc, nl, "Kc"),
+                             _compliance(Kq, nq, "Kq"))
 
 
 def equivalent_stiffness(

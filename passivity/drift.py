@@ -13,6 +13,27 @@ import math
 
 import numpy as np
 
+from mapping.jit import njit
+
+
+@njit(cache=True)
+def drift_request(drift: np.ndarray, recovery: float, step_max_rad: float,
+                  dq_cmd: np.ndarray, out: np.ndarray) -> None:
+    """out = the commanded step plus the recovery share of the drift,
+    dq_cmd + clip(ρ · drift, ±step_max) per joint."""
+    for i in range(dq_cmd.shape[0]):
+        out[i] = dq_cmd[i] + min(max(recovery * drift[i], -step_max_rad), step_max_rad)
+
+
+@njit(cache=True)
+def drift_record(drift: np.ndarray, dq_cmd: np.ndarray, dq_applied: np.ndarray) -> float:
+    """Add what this update withheld, drift += commanded - applied; returns |drift|, rad."""
+    total = 0.0
+    for i in range(drift.shape[0]):
+        drift[i] = drift[i] + dq_cmd[i] - dq_applied[i]
+        total += drift[i] * drift[i]
+    return math.sqrt(total)
+
 
 class DriftCompensator:
     """drift = Σ (commanded step - applied step); each update requests ρ · drift, capped."""
@@ -22,17 +43,11 @@ class DriftCompensator:
         self.step_max_rad = float(step_max_rad)
         self.drift: np.ndarray | None = None
 
-    def request(self, dq_cmd: np.ndarray) -> np.ndarray:
-        """The commanded step plus the recovery share of the drift (per joint, capped)."""
-        if self.drift is None or self.drift.shape != dq_cmd.shape:
-            self.drift = np.zeros_like(dq_cmd)
-        recover = np.minimum(np.maximum(self.recovery * self.drift, -self.step_max_rad),
-                             self.step_max_rad)
-        return dq_cmd + recover
-
-    def record(self, dq_cmd: np.ndarray, dq_applied: np.ndarray) -> None:
-        """Add what this update withheld: drift += commanded - applied."""
-        self.drift = self.drift + dq_cmd - dq_applied
+    def for_joints(self, n: int) -> np.ndarray:
+        """The drift of n joints, updated in place by the kernels (zero for a new shape)."""
+        if self.drift is None or self.drift.shape != (n,):
+            self.drift = np.zeros(n)
+        return self.drift
 
     @property
     def norm(self) -> float:

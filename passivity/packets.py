@@ -58,22 +58,22 @@ class PacketFilter:
         seen (its own energy when the total is 0), else 0."""
         if packet is None:
             return 0.0
-        seq = packet.seq
-        if seq in self._seen:
-            if seq != self._highest:  # the newest message re-read by the next cycle is normal
+        seq, energy, total = packet
+        seen, highest = self._seen, self._highest
+        if seq in seen:
+            if seq != highest:  # the newest message re-read by the next cycle is normal
                 self.duplicates += 1
             return 0.0
-        if self._highest is not None and seq <= self._highest - self.window:
+        if highest is not None and seq <= highest - self.window:
             self.too_old += 1
             return 0.0
-        self._seen.add(seq)
-        newest = self._highest is None or seq > self._highest
+        seen.add(seq)
+        newest = highest is None or seq > highest
         if newest:
             self._highest = seq
-            if len(self._seen) > 2 * self.window:
+            if len(seen) > 2 * self.window:
                 floor = seq - self.window
-                self._seen = {s for s in self._seen if s > floor}
-        energy, total = packet.energy_j, packet.total_j
+                self._seen = {s for s in seen if s > floor}
         if not (math.isfinite(energy) and energy >= 0.0 and math.isfinite(total)
                 and total >= 0.0):
             self.invalid += 1

@@ -1,53 +1,70 @@
-"""Small-vector math on port rows (a few 3-vectors, one per fingertip) in plain floats.
+"""Port rows (one 3-vector per fingertip) at the layer's boundary, and row kernels.
 
-The master layer runs at 1 kHz on two 3-vectors; numpy's per-call overhead (about a µs per
-operation) dominates at that size, so the hot path works on lists of floats.
+The layers work on C-contiguous float64 arrays of shape (ports, components); ``as_rows``
+converts anything else once (nested lists, a flat vector as one row), so the compiled
+kernels see a single argument type.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from operator import mul
 
 import numpy as np
 
-Rows = list[list[float]]
+from mapping.jit import njit
+
 RowsLike = np.ndarray | Sequence[Sequence[float]]  # what the layer accepts as rows
 
 
-def as_rows(name: str, a: RowsLike) -> Rows:
-    """``a`` (an array or nested sequences, one row per port; a flat one is one row) as rows
-    of floats; ValueError naming it when it holds NaN or inf."""
-    if isinstance(a, np.ndarray):
-        rows = a.tolist()
-    elif len(a) and isinstance(a[0], list | tuple):
-        rows = [[float(x) for x in r] for r in a]
-    else:
-        rows = np.asarray(a, dtype=float).tolist()
-    if rows and not isinstance(rows[0], list):
-        rows = [rows]
-    for r in rows:
-        if not all(map(math.isfinite, r)):
-            raise ValueError(f"{name} contains NaN or inf")
+def as_rows(name: str, a: RowsLike) -> np.ndarray:
+    """``a`` as a new C-contiguous float64 array of rows (a flat one is one row); ValueError
+    naming it when it is not rows of numbers (finiteness is checked by the kernels)."""
+    try:
+        rows = np.array(a, dtype=np.float64, order="C")
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be rows of numbers of the same shape") from None
+    if rows.ndim == 1:
+        rows = rows.reshape(1, -1)
+    if rows.ndim != 2:
+        raise ValueError(f"{name} of shape {rows.shape} is not rows")
     return rows
 
 
-def shape(rows: Rows) -> tuple[int, int]:
-    """(rows, columns); columns -1 when the rows differ in length."""
-    d = len(rows[0]) if rows else 0
-    return (len(rows), d) if all(len(r) == d for r in rows) else (len(rows), -1)
+@njit(cache=True)
+def row_norm(a: np.ndarray, i: int) -> float:
+    """|a_i|, the norm of row i."""
+    total = 0.0
+    for j in range(a.shape[1]):
+        total += a[i, j] * a[i, j]
+    return math.sqrt(total)
 
 
-def dot(a: Sequence[float], b: Sequence[float]) -> float:
-    return sum(map(mul, a, b))
+@njit(cache=True)
+def clip_row(a: np.ndarray, i: int, limit: float) -> float:
+    """Scale row i of ``a`` down to norm <= limit in place (direction kept); its new norm."""
+    n = row_norm(a, i)
+    if n > limit:
+        factor = limit / n
+        for j in range(a.shape[1]):
+            a[i, j] = a[i, j] * factor
+        return row_norm(a, i)
+    return n
 
 
-def norm(a: Sequence[float]) -> float:
-    return math.hypot(*a)
+@njit(cache=True)
+def _has_nonfinite(a: np.ndarray) -> bool:
+    """Whether ``a`` holds NaN or inf."""
+    for x in a.flat:
+        if not math.isfinite(x):
+            return True
+    return False
 
 
-def clip(a: list[float], limit: float) -> list[float]:
-    """``a`` scaled down to norm <= limit (direction kept)."""
-    n = math.hypot(*a)
-    return [x * (limit / n) for x in a] if n > limit else a
+@njit(cache=True)
+def first_nonfinite(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> int:
+    """Index of the first of the four arrays holding NaN or inf, -1 if all are finite."""
+    for k, x in enumerate((a, b, c, d)):
+        if _has_nonfinite(x):
+            return k
+    return -1

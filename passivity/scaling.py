@@ -4,23 +4,43 @@ from __future__ import annotations
 
 import numpy as np
 
+from mapping.jit import njit
 
-def _cost(gamma: float, terms: list[tuple[float, float, float]]) -> float:
-    """Σ max(0, c0 + γ a + γ² b) in plain floats (a few ports: faster than numpy here)."""
+
+@njit(cache=True)
+def _cost(gamma: float, a: np.ndarray, b: np.ndarray, c0: np.ndarray) -> float:
+    """Σ max(0, c0 + γ a + γ² b)."""
     total = 0.0
-    for c0, a, b in terms:
-        c = c0 + gamma * (a + gamma * b)
+    for i in range(a.shape[0]):
+        c = c0[i] + gamma * (a[i] + gamma * b[i])
         if c > 0.0:
             total += c
     return total
 
 
-def _floats(x: np.ndarray | list[float] | float) -> list[float]:
-    if isinstance(x, int | float):
-        return [float(x)]
-    if isinstance(x, np.ndarray):
-        return x.ravel().tolist()
-    return [float(v) for v in x]
+@njit(cache=True)
+def scale_for(a: np.ndarray, b: np.ndarray, c0: np.ndarray, budget_j: float) -> float:
+    """Largest γ ∈ [0, 1] with Σ_i max(0, c0_i + γ a_i + γ² b_i) <= budget (b_i >= 0), by
+    bisection to the last bit (compiled: 52 steps on a few terms cost well under a µs)."""
+    budget = max(0.0, budget_j)
+    if _cost(1.0, a, b, c0) <= budget:
+        return 1.0
+    if _cost(0.0, a, b, c0) > budget:
+        return 0.0
+    lo, hi = 0.0, 1.0  # affordable(lo), not affordable(hi)
+    for _ in range(52):
+        mid = 0.5 * (lo + hi)
+        if _cost(mid, a, b, c0) <= budget:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def scale_for_one(a: float, b: float, budget_j: float) -> float:
+    """scale_for with a single term and c0 = 0: largest γ ∈ [0, 1] with γ a + γ² b <= budget."""
+    return scale_for(np.array([a]), np.array([b]), np.zeros(1), budget_j)
 
 
 def affordable_scale(a: np.ndarray | list[float] | float, b: np.ndarray | list[float] | float,
@@ -35,22 +55,11 @@ def affordable_scale(a: np.ndarray | list[float] | float, b: np.ndarray | list[f
     of a held force is linear plus its self-acceleration term, that of a spring reference
     step quadratic (ports.reference_work). Returns 0 when even γ = 0 is not affordable.
     """
-    a_, b_, c0_ = _floats(a), _floats(b), _floats(c0)
-    if len(c0_) == 1:
-        c0_ = c0_ * len(a_)
-    if any(x < 0.0 for x in b_):
-        raise ValueError(f"quadratic costs {b_} must be non-negative")
-    budget = max(0.0, float(budget_j))
-    terms = list(zip(c0_, a_, b_, strict=True))
-    if _cost(1.0, terms) <= budget:
-        return 1.0
-    if _cost(0.0, terms) > budget:
-        return 0.0
-    lo, hi = 0.0, 1.0  # affordable(lo), not affordable(hi)
-    for _ in range(52):
-        mid = 0.5 * (lo + hi)
-        if _cost(mid, terms) <= budget:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    a_ = np.array(a, dtype=np.float64).ravel()
+    b_ = np.array(b, dtype=np.float64).ravel()
+    c0_ = np.broadcast_to(np.array(c0, dtype=np.float64).ravel(), a_.shape).copy()
+    if b_.shape != a_.shape:
+        raise ValueError(f"linear costs {a_} and quadratic costs {b_} differ in length")
+    if np.any(b_ < 0.0):
+        raise ValueError(f"quadratic costs {b_.tolist()} must be non-negative")
+    return scale_for(a_, b_, c0_, float(budget_j))

@@ -22,38 +22,67 @@ from typing import NamedTuple
 
 import numpy as np
 
-from passivity.ports import EnergyFlow
-from passivity.scaling import affordable_scale
+from mapping.jit import njit
+from passivity.ports import EnergyFlow, flow_add
+from passivity.scaling import scale_for_one
+
+# layout of TwoPortObserver.s: E(0), the EnergyFlow [E_out, E_in], E_pc, E_in_remote
+INITIAL, FLOW, PC, REMOTE_IN = 0, 1, 3, 4
+SIZE = 5
+
+
+@njit(cache=True)
+def observer_j(s: np.ndarray) -> float:
+    """W = E(0) + E_in_remote - E_out + E_pc, the energy the channel may still deliver, J."""
+    return s[INITIAL] + s[REMOTE_IN] - s[FLOW] + s[PC]
+
+
+@njit(cache=True)
+def deficit_j(s: np.ndarray, delivered_j: float) -> float:
+    """-W after a sample that delivers ``delivered_j`` before any control (0 when passive)."""
+    out_j = s[FLOW] + max(0.0, delivered_j)
+    return max(0.0, out_j - s[INITIAL] - s[REMOTE_IN] - s[PC])
+
+
+@njit(cache=True)
+def commit(s: np.ndarray, delivered_j: float, dissipated_j: float) -> None:
+    """Book the sample: requested port energy and the energy the PC dissipated."""
+    flow_add(s[FLOW:FLOW + 2], delivered_j)
+    s[PC] += dissipated_j
 
 
 class TwoPortObserver:
-    """One side's passivity observer W = E(0) + E_in_remote - E_out + E_pc."""
+    """One side's passivity observer W = E(0) + E_in_remote - E_out + E_pc (state ``s``)."""
 
-    def __init__(self, initial_j: float = 0.0) -> None:
-        self.initial_j = float(initial_j)  # bounded initial storage (passive with E(0))
-        self.flow = EnergyFlow()  # of the requested (transparency-layer) port energy
-        self.pc_j = 0.0  # energy dissipated by this side's passivity controller
-        self.remote_in_j = 0.0
+    def __init__(self, initial_j: float = 0.0, s: np.ndarray | None = None) -> None:
+        """``s``: the SIZE floats to keep the state in (a view into a larger array)."""
+        self.s = np.zeros(SIZE) if s is None else s
+        self.s[:] = 0.0
+        self.s[INITIAL] = initial_j  # bounded initial storage (passive with E(0))
+        self.flow = EnergyFlow(self.s[FLOW:FLOW + 2])  # of the requested port energy
+
+    @property
+    def initial_j(self) -> float:
+        return float(self.s[INITIAL])
+
+    @property
+    def pc_j(self) -> float:
+        """Energy dissipated by this side's passivity controller, J."""
+        return float(self.s[PC])
+
+    @property
+    def remote_in_j(self) -> float:
+        return float(self.s[REMOTE_IN])
 
     def receive(self, cumulative_in_j: float | None) -> None:
         """Take the remote side's cumulative input energy (the newest value is the largest)."""
         if cumulative_in_j is not None and math.isfinite(cumulative_in_j):
-            self.remote_in_j = max(self.remote_in_j, float(cumulative_in_j))
-
-    def deficit_j(self, delivered_j: float) -> float:
-        """-W after a sample that delivers ``delivered_j`` before any control (0 when passive)."""
-        out_j = self.flow.out_j + max(0.0, delivered_j)
-        return max(0.0, out_j - self.initial_j - self.remote_in_j - self.pc_j)
-
-    def commit(self, delivered_j: float, dissipated_j: float) -> None:
-        """Book the sample: requested port energy and the energy the PC dissipated."""
-        self.flow.add(delivered_j)
-        self.pc_j += dissipated_j
+            self.s[REMOTE_IN] = max(self.remote_in_j, float(cumulative_in_j))
 
     @property
     def observer_j(self) -> float:
         """W, the energy the channel may still deliver on this side, J."""
-        return self.initial_j + self.remote_in_j - self.flow.out_j + self.pc_j
+        return observer_j(self.s)
 
 
 class ImpedancePc(NamedTuple):
@@ -63,13 +92,21 @@ class ImpedancePc(NamedTuple):
     dissipation_j: float
 
 
+@njit(cache=True)
+def impedance_alpha(deficit_j: float, v2: float, dt: float, v_floor: float,
+                    alpha_max: float) -> float:
+    """α = deficit / (|v|² dt), zero below the velocity floor, capped at α_max (two-port PC)."""
+    if deficit_j <= 0.0 or v2 < v_floor * v_floor:
+        return 0.0
+    return min(alpha_max, deficit_j / (v2 * dt))
+
+
 def impedance_pc(deficit_j: float, v: np.ndarray, dt: float, v_floor: float,
                  alpha_max: float) -> ImpedancePc:
-    """α = deficit / (|v|² dt), zero below the velocity floor, capped at α_max (two-port PC)."""
+    """The impedance PC for the fingertip velocities v (impedance_alpha), and α |v|² dt."""
+    v = np.asarray(v, dtype=float)
     v2 = float(np.sum(v * v))
-    if deficit_j <= 0.0 or v2 < v_floor * v_floor:
-        return ImpedancePc(0.0, 0.0)
-    alpha = min(alpha_max, deficit_j / (v2 * dt))
+    alpha = impedance_alpha(float(deficit_j), v2, float(dt), float(v_floor), float(alpha_max))
     return ImpedancePc(alpha, alpha * v2 * dt)
 
 
@@ -78,6 +115,14 @@ class AdmittancePc(NamedTuple):
 
     scale: float
     dissipation_j: float
+
+
+@njit(cache=True)
+def admittance_scale(available_j: float, a: float, b: float) -> tuple[float, float]:
+    """Largest γ ∈ [0, 1] whose step energy γ a + γ² b fits the observer's W >= 0, and the
+    energy withheld, (a + b) - (γ a + γ² b)."""
+    gamma = scale_for_one(a, b, available_j)
+    return gamma, (a + b) - gamma * (a + gamma * b)
 
 
 def admittance_pc(available_j: float, a: float, b: float) -> AdmittancePc:
@@ -89,5 +134,4 @@ def admittance_pc(available_j: float, a: float, b: float) -> AdmittancePc:
     the grasp and drop the object. It cannot spike (γ ∈ [0, 1]); the withheld motion is
     the position drift, recovered by drift.DriftCompensator.
     """
-    gamma = affordable_scale(a, b, available_j)
-    return AdmittancePc(gamma, (a + b) - gamma * (a + gamma * b))
+    return AdmittancePc(*admittance_scale(float(available_j), float(a), float(b)))

@@ -34,21 +34,24 @@ class SlaveHand:
             C, config.torque_noise_std, config.torque_bias_std, config.seed
         )
         self.q_ref = np.zeros(C.shape[1])
-        self.tau_cmd = np.zeros(C.shape[1])
         self.tau_gravity = np.zeros(C.shape[1])
+        # views into the MjData buffers (they never move): no per-step property lookups
+        self._qpos, self._qvel = self.d.qpos, self.d.qvel
+        self._q_full = self.d.qpos[: hand.index.nq_hand]
+        self.tau_cmd = self.d.ctrl  # actuators are the actuated joints, in order (load_hand)
 
     @property
     def q_full(self) -> np.ndarray:
-        return self.d.qpos[: self.hand.index.nq_hand]
+        return self._q_full
 
     @property
     def q_act(self) -> np.ndarray:
         """Measured actuated joint angles (abd, proximal, medial per finger), (15,)."""
-        return self.d.qpos[self._act]
+        return self._qpos[self._act]
 
     def set_reference(self, q_ref: np.ndarray) -> None:
         """q_ref clipped to the joint ranges (a reference beyond a stop only loads the stop)."""
-        self.q_ref = np.clip(q_ref, self.hand.q_min, self.hand.q_max)
+        np.minimum(np.maximum(q_ref, self.hand.q_min), self.hand.q_max, out=self.q_ref)
 
     def set_configuration(self, q_act: np.ndarray) -> None:
         """Place the hand at rest at q_act (coupled distal joints follow) and hold it there."""
@@ -61,21 +64,22 @@ class SlaveHand:
     def refresh(self) -> None:
         """Recompute the derived quantities after the state was set."""
         mujoco.mj_forward(self.m, self.d)
-        self.tau_gravity = self.kin.gravity_actuated(self.q_full)
+        self.kin.gravity_actuated(self._q_full, self.tau_gravity)
 
     def read_torques(self) -> TorqueReading:
         """Sample the joint torque sensors (the drive torques of the last physics step)."""
         return self.sensors.read(self.d, self.tau_gravity)
 
+    def read_external_torques(self, cols: np.ndarray) -> np.ndarray:
+        """``read_torques().external[cols]`` (cols int64): the node's per-cycle sample."""
+        return self.sensors.external(self.d, self.tau_gravity, cols)
+
     def step(self) -> None:
-        """One physics period: gravity model, impedance torques, ``mj_step``."""
-        d = self.d
-        self.tau_gravity = self.kin.gravity_actuated(self.q_full)
-        self.tau_cmd = self.controller.torque(
-            self.q_ref, d.qpos[self._act], d.qvel[self._act], self.tau_gravity
-        )
-        d.ctrl[:] = self.tau_cmd
-        mujoco.mj_step(self.m, d)
+        """One physics period: gravity model, impedance torques (into ``ctrl``), ``mj_step``."""
+        kin = self.kin
+        self.controller.torque_into(self.q_ref, self._qpos, self._qvel, self._act, kin.C,
+                                    kin.gravity(self._q_full), self.tau_gravity, self.tau_cmd)
+        mujoco.mj_step(self.m, self.d)
 
     def contacts(self, fingers: tuple[str, ...]) -> dict[str, FingerContact]:
         return fingertip_contacts(self.m, self.d, self.hand.index, fingers)

@@ -1,10 +1,11 @@
 """Hand kinematics from Pinocchio: fingertip and contact-point positions, Jacobians, gravity.
 
-Jacobians are expressed in the palm frame {N_s} (LOCAL_WORLD_ALIGNED: the world of the MJCF
-is the palm). A point p rigidly attached to a finger's distal link has the linear Jacobian
-J_p = J_v − [p − o]× J_ω from the distal joint's Jacobian at its origin o. The contact
-Jacobian of the actuated joints accounts for the 1:1 distal coupling, J_act = J_full C
-(telemanipulation eq. 4 with q_full = C q_act).
+Jacobians are expressed in the palm frame {N_s} (the world of the MJCF is the palm). After
+``computeJointJacobians`` Pinocchio holds every joint's motion axis as a world-frame twist
+[v_O; ω] (``data.J``, v_O the velocity of the point at the origin of {N_s}), so a point p
+rigidly attached to a finger's distal link has the linear Jacobian J_p = J_v − [p]× J_ω over
+that finger's joints. The contact Jacobian of the actuated joints accounts for the 1:1 distal
+coupling, J_act = J_full C (telemanipulation eq. 4 with q_full = C q_act).
 """
 
 from __future__ import annotations
@@ -14,14 +15,43 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
-from slave_hand.model import HandModel
+from mapping.jit import njit
+from slave_hand.model import HandModel, coupled_torque_kernel
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """[v]× with [v]× w = v × w."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+@njit(cache=True)
+def point_jacobian_kernel(J_world: np.ndarray, first: int, n: int, p: np.ndarray) -> np.ndarray:
+    """J_p = J_v − [p]× J_ω (3, n) over the joint columns ``first:first + n`` of data.J."""
+    out = np.empty((3, n))
+    for m in range(n):
+        c = first + m
+        wx, wy, wz = J_world[3, c], J_world[4, c], J_world[5, c]
+        out[0, m] = J_world[0, c] - (p[1] * wz - p[2] * wy)
+        out[1, m] = J_world[1, c] - (p[2] * wx - p[0] * wz)
+        out[2, m] = J_world[2, c] - (p[0] * wy - p[1] * wx)
+    return out
+
+
+@njit(cache=True)
+def contact_jacobian_kernel(
+    J_world: np.ndarray, first: np.ndarray, C_finger: np.ndarray, points: np.ndarray
+) -> np.ndarray:
+    """Block-diagonal J (3 nc, 3 nc): block k = J_p(points[k]) C_finger over finger k's joints
+    ``first[k]:first[k] + 4``."""
+    nf = points.shape[0]
+    n_full, n_act = C_finger.shape
+    J = np.zeros((3 * nf, n_act * nf))
+    for k in range(nf):
+        Jp = point_jacobian_kernel(J_world, first[k], n_full, points[k])
+        for r in range(3):
+            for j in range(n_act):
+                x = 0.0
+                for m in range(n_full):
+                    x += Jp[r, m] * C_finger[m, j]
+                J[3 * k + r, n_act * k + j] = x
+    return J
 
 
 class HandKinematics:
@@ -31,18 +61,23 @@ class HandKinematics:
         self.hand = hand
         self.model = hand.pin
         self.data = self.model.createData()
+        self.C = np.ascontiguousarray(hand.index.C)
         # (4, 3) coupling block of one finger: q_finger_full = C_finger q_finger_act
-        self._C_finger = hand.index.C[:4, :3]
-        # finger -> (distal joint id, its q_full entries as a slice: they are contiguous)
-        self._finger_cols: dict[str, tuple[int, slice]] = {}
-        for f, jid in hand.index.distal_joint.items():
-            full = hand.index.full(f)
-            self._finger_cols[f] = (jid, slice(int(full[0]), int(full[-1]) + 1))
+        self._C_finger = np.ascontiguousarray(hand.index.C[:4, :3])
+        # finger -> its first q_full entry (the finger's four joints are contiguous)
+        self._first = {f: int(hand.index.full(f)[0]) for f in hand.index.distal_joint}
+        self._J_world = self.data.J  # (6, nv) view, refreshed by computeJointJacobians
+        self.g = self.data.g  # (nv,) view, refreshed by computeGeneralizedGravity
 
     def update(self, q_full: np.ndarray) -> None:
         """Forward kinematics, joint Jacobians and frame placements at q_full (20,)."""
         pin.computeJointJacobians(self.model, self.data, q_full)
         pin.updateFramePlacements(self.model, self.data)
+
+    def update_joints(self, q_full: np.ndarray) -> None:
+        """Joint placements and Jacobians only (what the contact Jacobians and distal poses
+        need; tip frames are not updated)."""
+        pin.computeJointJacobians(self.model, self.data, q_full)
 
     def tip_position(self, finger: str) -> np.ndarray:
         """p_Ns_<finger>_tip (3,), the DH end of the distal link (hemisphere apex)."""
@@ -59,24 +94,37 @@ class HandKinematics:
 
     def point_jacobian(self, finger: str, p_Ns: np.ndarray) -> np.ndarray:
         """Linear Jacobian (3, 20) of a point p_Ns fixed to the finger's distal link."""
-        return self._point_jacobian(self.hand.index.distal_joint[finger], slice(None), p_Ns)
-
-    def _point_jacobian(self, jid: int, cols: slice, p_Ns: np.ndarray) -> np.ndarray:
-        """J_p = J_v − [p − o]× J_ω of joint ``jid``, columns ``cols`` only."""
-        J6 = pin.getJointJacobian(self.model, self.data, jid, _LWA)[:, cols]
-        r = np.asarray(p_Ns) - self.data.oMi[jid].translation
-        return J6[:3] - skew(r) @ J6[3:]
+        J = np.zeros((3, self.model.nv))
+        first = self._first[finger]
+        n = self._C_finger.shape[0]
+        J[:, first : first + n] = point_jacobian_kernel(
+            self._J_world, first, n, np.ascontiguousarray(p_Ns, dtype=float))
+        return J
 
     def contact_jacobian(self, fingers: Sequence[str], points_Ns: np.ndarray) -> np.ndarray:
         """J (3 nc, 3 nc) of the contact points over the fingers' actuated joints, J_full C."""
-        nf = len(fingers)
-        J = np.zeros((3 * nf, 3 * nf))
-        for k, finger in enumerate(fingers):
-            Jp = self._point_jacobian(*self._finger_cols[finger], points_Ns[k])
-            J[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = Jp @ self._C_finger
-        return J
+        return self.contact_jacobian_of(self.first_joints(fingers), points_Ns)
 
-    def gravity_actuated(self, q_full: np.ndarray) -> np.ndarray:
-        """Gravity torques on the actuated joints, Cᵀ g(q) (15,) (gravity of the MJCF, −z)."""
-        g = pin.computeGeneralizedGravity(self.model, self.data, q_full)
-        return self.hand.index.C.T @ g
+    def contact_jacobian_of(self, first: np.ndarray, points_Ns: np.ndarray) -> np.ndarray:
+        """:meth:`contact_jacobian` with the fingers given by their first q_full entries
+        (int64 array, see :meth:`first_joints`): the per-cycle call."""
+        return contact_jacobian_kernel(self._J_world, first, self._C_finger,
+                                       np.ascontiguousarray(points_Ns, dtype=float))
+
+    def first_joints(self, fingers: Sequence[str]) -> np.ndarray:
+        """First q_full entry of each finger (int64), for :meth:`contact_jacobian_of`."""
+        return np.array([self._first[f] for f in fingers], dtype=np.int64)
+
+    def gravity_actuated(self, q_full: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Gravity torques on the actuated joints, Cᵀ g(q) (15,) (gravity of the MJCF, −z);
+        written into ``out`` when given."""
+        self.gravity(q_full)
+        if out is None:
+            out = np.empty(self.C.shape[1])
+        coupled_torque_kernel(self.C, self.g, out)
+        return out
+
+    def gravity(self, q_full: np.ndarray) -> np.ndarray:
+        """Refresh and return g(q) of the full joints (20,): a view, valid until the next call."""
+        pin.computeGeneralizedGravity(self.model, self.data, q_full)
+        return self.g

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
+from mapping.jit import njit
 from slave_hand.config import FINGERS, ObjectConfig
 
 MODEL_PATH = Path(__file__).with_name("models") / "dlr_hit_ii.xml"
@@ -66,6 +67,17 @@ class HandModel:
     tau_max: np.ndarray  # (15,) actuator torque limits, N m
     q_min: np.ndarray  # (15,) actuated joint lower limits, rad
     q_max: np.ndarray  # (15,) actuated joint upper limits, rad
+
+
+@njit(cache=True)
+def coupled_torque_kernel(C: np.ndarray, tau_full: np.ndarray, out: np.ndarray) -> None:
+    """out = Cᵀ τ_full: torques of the full joints seen by the actuated ones (q_full = C q_act;
+    only the first C.shape[0] entries of τ_full are read)."""
+    for j in range(C.shape[1]):
+        x = 0.0
+        for i in range(C.shape[0]):
+            x += C[i, j] * tau_full[i]
+        out[j] = x
 
 
 def coupling_matrix() -> np.ndarray:

@@ -25,19 +25,20 @@ packets are read (ObjectCommand.energy_j) and written (ObjectFeedback.energy_j).
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Mapping
-from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from mapping.jit import njit
 from mapping.linalg import Damping
-from mapping.slave_mapping import SlaveCycle, slave_mapping_cycle
+from mapping.slave_mapping import SlaveCycle, SlaveMapping
 from mapping.virtual_object import scaling_factor
 from passivity.layer import SlavePassivity
 from passivity.packets import EnergyPacket
 from slave_hand.config import SlaveConfig
-from slave_hand.contacts import FingerContact
+from slave_hand.contacts import ContactReader, FingerContact
 from slave_hand.grasp_acquisition import settled_grasp
 from slave_hand.hand import SlaveHand
 from slave_hand.model import shared_hand
@@ -48,25 +49,94 @@ log = logging.getLogger(__name__)
 COMMAND_KEY = "master/object_cmd"
 
 
-class MasterSample(NamedTuple):
-    """The master virtual object of one command, in {N_m}."""
-
-    o_m: np.ndarray
-    R_Nm_Bm: np.ndarray  # (3, 3)
-    d_m: float
-
-
-class ContactMemory(NamedTuple):
-    """A finger's last contact: point in its distal-joint frame and outward normal in {N_s}."""
-
-    p_distal: np.ndarray
-    normal: np.ndarray
+@njit(cache=True)
+def _limit(v: np.ndarray, norm_max: float) -> None:
+    """v scaled down in place to ‖v‖ ≤ norm_max (a jump after a gap is cut, never queued)."""
+    norm = math.sqrt(v @ v)
+    if norm > norm_max:
+        v *= norm_max / norm
 
 
-def _limit(v: np.ndarray, norm_max: float) -> np.ndarray:
-    """v scaled down to ‖v‖ ≤ norm_max (a jump after a gap is cut, never queued)."""
-    norm = float(np.linalg.norm(v))
-    return v * (norm_max / norm) if norm > norm_max else v
+@njit(cache=True)
+def exp3(phi: np.ndarray) -> np.ndarray:
+    """Rodrigues: R = cos θ I + (sin θ / θ) [φ]× + ((1 − cos θ) / θ²) φ φᵀ, θ = ‖φ‖."""
+    t2 = phi @ phi
+    if t2 < 1e-8:  # Taylor series (error below θ⁴ / 120)
+        c, s_t, c_t2 = 1.0 - 0.5 * t2, 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    else:
+        t = math.sqrt(t2)
+        c, s_t, c_t2 = math.cos(t), math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    x, y, z = phi[0], phi[1], phi[2]
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = c + c_t2 * x * x, c_t2 * x * y - s_t * z, c_t2 * x * z + s_t * y
+    R[1, 0], R[1, 1], R[1, 2] = c_t2 * x * y + s_t * z, c + c_t2 * y * y, c_t2 * y * z - s_t * x
+    R[2, 0], R[2, 1], R[2, 2] = c_t2 * x * z - s_t * y, c_t2 * y * z + s_t * x, c + c_t2 * z * z
+    return R
+
+
+@njit(cache=True)
+def log3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector φ = θ n of R, θ ∈ [0, π]: from the skew part (sin θ n) up to 120°, from
+    the symmetric part ((1 − cos θ) n nᵀ) beyond, where the skew part vanishes."""
+    c = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = math.sqrt(v @ v)
+    theta = math.atan2(s, c)
+    if c > -0.5:
+        return v * (theta / s) if s > 0.0 else v
+    B = 0.5 * (R + R.T)
+    i = np.argmax(np.array([B[0, 0], B[1, 1], B[2, 2]]))
+    n = B[:, i].copy()
+    n[i] -= c
+    n /= math.sqrt(n[i] * (1.0 - c))
+    if n @ v < 0.0:
+        n = -n
+    return theta * n
+
+
+@njit(cache=True)
+def master_increment_kernel(
+    R_Ns_Nm: np.ndarray, o_m: np.ndarray, rotvec_m: np.ndarray, d_m: float,
+    previous_o: np.ndarray, previous_R: np.ndarray, previous_d: np.ndarray,
+    motion_scale: float, max_step: float, max_angle: float, first: bool, du: np.ndarray,
+) -> float:
+    """Δu_m = [s R Δo_m; R Δφ_m] in {N_s} (Δφ_m = log(R_m R_m,prevᵀ)) into ``du`` with
+    |Δo| ≤ max_step, |Δφ| ≤ max_angle, and Δd_m clipped to ±max_step (returned; R = R_Ns_Nm,
+    s = motion_scale), since the previous command, which is replaced by this one (``first``:
+    none, zero increment)."""
+    R_m = exp3(rotvec_m)
+    du[:] = 0.0
+    dd = 0.0
+    if not first:
+        du[:3] = motion_scale * (R_Ns_Nm @ (o_m - previous_o))
+        du[3:] = R_Ns_Nm @ log3(R_m @ previous_R.T)
+        _limit(du[:3], max_step)
+        _limit(du[3:], max_angle)
+        dd = min(max(d_m - previous_d[0], -max_step), max_step)
+    previous_o[:] = o_m
+    previous_R[:] = R_m
+    previous_d[0] = d_m
+    return dd
+
+
+@njit(cache=True)
+def contact_memory_kernel(
+    touching: np.ndarray, point: np.ndarray, normal: np.ndarray, q_full: np.ndarray,
+    mem_point: np.ndarray, mem_normal: np.ndarray, mem_q: np.ndarray, mem_valid: np.ndarray,
+    mem_distal_ok: np.ndarray, points: np.ndarray, normals: np.ndarray,
+) -> None:
+    """Touching fingers refresh their memory (point, normal, q_full) and give the cycle their
+    point; every finger gives its normal (the remembered one when it does not touch). The
+    points of the others are left to the caller (their distal link carries them)."""
+    for k in range(touching.size):
+        if touching[k]:
+            mem_point[k] = point[k]
+            mem_normal[k] = normal[k]
+            mem_q[k] = q_full
+            mem_valid[k] = True
+            mem_distal_ok[k] = False
+            points[k] = point[k]
+        normals[3 * k : 3 * k + 3] = mem_normal[k]
 
 
 class SlaveNode:
@@ -77,35 +147,84 @@ class SlaveNode:
 
     def __init__(self, config: SlaveConfig | None = None,
                  passivity: SlavePassivity | None = None) -> None:
-        self.config = config or SlaveConfig()
+        self.config = cfg = config or SlaveConfig()
         self.passivity = passivity
-        self.config.validate()
-        self.rate_hz = self.config.physics_rate_hz
-        self.sim = SlaveHand(shared_hand(self.config.object, 1.0 / self.rate_hz), self.config)
-        self.grasp = settled_grasp(self.sim, self.config)
-        index = self.sim.hand.index
-        self.fingers = self.config.fingers
+        cfg.validate()
+        self.rate_hz = cfg.physics_rate_hz
+        self.sim = sim = SlaveHand(shared_hand(cfg.object, 1.0 / self.rate_hz), cfg)
+        self.grasp = settled_grasp(sim, cfg)
+        index = sim.hand.index
+        self.fingers = cfg.fingers
+        nf = len(self.fingers)
         self.cols = np.concatenate([index.actuated(f) for f in self.fingers])
-        self.R_Ns_Nm = np.asarray(self.config.R_Ns_Nm, dtype=float)
-        self.damping = Damping(self.config.dls_sigma_threshold, self.config.dls_mu_max)
+        self.R_Ns_Nm = np.ascontiguousarray(cfg.R_Ns_Nm, dtype=float)
+        self.damping = Damping(float(cfg.dls_sigma_threshold), float(cfg.dls_mu_max))
+        self.mapping = SlaveMapping(nf, 3, self.cols.size, float(cfg.kc), float(cfg.kq),
+                                    float(cfg.k_if), cfg.internal_forces, self.damping)
         self.phase = "hold"
         self.s_f = 1.0
         self.last_cycle: SlaveCycle | None = None
-        self.contacts: dict[str, FingerContact] = {}
-        self._previous: MasterSample | None = None
-        self._memory: dict[str, ContactMemory] = {}
+        # the previous master command (o_m, R_Nm_Bm, d_m), once there is one
+        self._has_previous = False
+        self._previous_o, self._previous_R = np.zeros(3), np.eye(3)
+        self._previous_d = np.zeros(1)
         self._steps = 0
+        self._decimation = cfg.mapping_decimation
+        self._dt = 1.0 / cfg.mapping_rate_hz
+        self._max_step = cfg.max_speed * self._dt
+        self._max_angle = cfg.max_angular_speed * self._dt
+        self._motion_scale = float(cfg.motion_scale)
+        self._reader = ContactReader(sim.m, index, self.fingers)
+        self._first = sim.kin.first_joints(self.fingers)
+        self._act_cols = index.act_joints[self.cols]
+        lo, hi = int(self.cols[0]), int(self.cols[-1]) + 1  # a slice when the columns are
+        contiguous = np.array_equal(self.cols, np.arange(lo, hi))  # contiguous (a view)
+        self._cols_index = slice(lo, hi) if contiguous else self.cols
+        a = index.object_qpos
+        self._object_pose = sim.d.qpos[a : a + 7]  # view: [x y z qw qx qy qz] in {N_s}
+        # constant per-joint arrays of the passivity seam, gathered once
+        self._k_q, self._d_q = sim.controller.kq[self.cols], sim.controller.dq[self.cols]
+        self._q_min, self._q_max = sim.hand.q_min[self.cols], sim.hand.q_max[self.cols]
+        self._zero_du = np.zeros(6)  # Δu_m without a command (never written)
+        self._du = np.zeros(6)  # Δu_m of the current cycle (read by the cycle only)
+        # contact memory: a finger that loses contact keeps its last point, carried by its
+        # distal link (the distal-frame point is derived from q_full at the last contact)
+        self._mem_point, self._mem_normal = np.zeros((nf, 3)), np.zeros((nf, 3))
+        self._mem_q = np.zeros((nf, index.nq_hand))
+        self._mem_valid = np.zeros(nf, dtype=np.bool_)
+        self._mem_distal_ok = np.zeros(nf, dtype=np.bool_)
+        self._mem_distal = np.zeros((nf, 3))
+        self._fk = sim.hand.pin.createData()  # poses at a remembered q_full
+        self._points, self._normals = np.zeros((nf, 3)), np.zeros(3 * nf)
         self._update_contacts()
-        missing = [f for f in self.fingers if f not in self._memory]
+        missing = [f for k, f in enumerate(self.fingers) if not self._mem_valid[k]]
         if missing:
             raise RuntimeError(f"the settled grasp has no contact for fingers {missing}")
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Run the mapping kernels once on the settled grasp (results discarded), so none is
+        compiled or loaded inside the loop."""
+        points = self._contact_geometry()
+        J = self.sim.kin.contact_jacobian_of(self._first, points)
+        tau = np.zeros(self.cols.size)  # a sensor reading would advance the noise sequence
+        self.mapping.cycle(points, J, self._normals, self._zero_du, 0.0, tau, self.s_f)
+        for first in (True, False):  # on scratch state
+            master_increment_kernel(self.R_Ns_Nm, np.zeros(3), np.zeros(3), 1.0, np.zeros(3),
+                                    np.eye(3), np.zeros(1), self._motion_scale, self._max_step,
+                                    self._max_angle, first, np.zeros(6))
+
+    @property
+    def contacts(self) -> dict[str, FingerContact]:
+        """MuJoCo's fingertip contacts at the last mapping cycle, per finger (copies)."""
+        return self._reader.as_dict()
 
     # --- node interface ---------------------------------------------------------------
 
     def step(self, t: float, inputs: Mapping[str, Message | None]) -> dict[str, Message]:
         """Mapping every ``mapping_decimation`` steps (before physics), then one mj_step."""
         outputs: dict[str, Message] = {}
-        if self._steps % self.config.mapping_decimation == 0:
+        if self._steps % self._decimation == 0:
             command = inputs.get(COMMAND_KEY)
             if command is not None and not isinstance(command, ObjectCommand):
                 raise TypeError(f"{COMMAND_KEY} must be an ObjectCommand, got {type(command)}")
@@ -118,27 +237,39 @@ class SlaveNode:
 
     def mapping_cycle(self, command: ObjectCommand | None) -> dict[str, Message]:
         """One slave mapping cycle at the current state (``step`` calls it at f_s)."""
-        cfg = self.config
+        sim = self.sim
         self._update_contacts()
-        points, normals = self._contact_geometry()
-        J = self.sim.kin.contact_jacobian(self.fingers, points)
-        tau = self.sim.read_torques().external[self.cols]
+        points = self._contact_geometry()
+        J = sim.kin.contact_jacobian_of(self._first, points)
+        tau = sim.read_external_torques(self.cols)
         du_m, dd_m = self._master_increment(command, points)
-        cycle = slave_mapping_cycle(
-            points, J, cfg.kc, cfg.kq, normals, du_m, dd_m, tau, self.s_f, cfg.k_if,
-            internal_forces=cfg.internal_forces, damping=self.damping,
-        )
+        cycle = self.mapping.cycle(points, J, self._normals, du_m, dd_m, tau, self.s_f)
         self.last_cycle = cycle
         energy_out = self._exchange_energy(cycle.forward.dq_s, command)
+        backward = cycle.backward
+        passivity = self.passivity
         feedback = ObjectFeedback(
-            w_s=cycle.backward.w_s.tolist(),
-            internal_force=cycle.backward.internal_force,
-            n_contacts=sum(c.touching for c in self.contacts.values()),
+            w_s=backward.w_s.tolist(),
+            internal_force=backward.internal_force,
+            n_contacts=self._reader.n_touching,
             energy_j=energy_out,
             scale_factor=self.s_f,
-            energy_total_j=self.passivity.energy_total_j() if self.passivity is not None else 0.0,
+            energy_total_j=passivity.energy_total_j() if passivity is not None else 0.0,
         )
-        return {"object_feedback": feedback, "telemetry": self._telemetry(cycle)}
+        fingers = self.fingers
+        telemetry = SlaveTelemetry(
+            palm_T_object=self._object_pose.tolist(),
+            o_s=cycle.o_s.tolist(),
+            internal_force=backward.internal_force,
+            contact_force_true=dict(zip(fingers, self._reader.force.tolist(), strict=True)),
+            contact_force_est=dict(
+                zip(fingers, backward.lambda_s.reshape(-1, 3).tolist(), strict=True)),
+            q=sim.q_full.tolist(),
+            q_ref=sim.q_ref.tolist(),
+            phase=self.phase,
+            passivity=passivity.telemetry() if passivity is not None else {},
+        )
+        return {"object_feedback": feedback, "telemetry": telemetry}
 
     def _exchange_energy(self, dq_s: np.ndarray, command: ObjectCommand | None) -> float:
         """PASSIVITY SEAM: the joint-reference increment leaves the transparency layer here.
@@ -152,13 +283,12 @@ class SlaveNode:
         """
         sim, cols = self.sim, self.cols
         if self.passivity is not None:
-            dq_s = self.passivity.step(dq_s, sim.q_ref[cols], sim.q_act[cols],
-                                       sim.controller.kq[cols], packet=EnergyPacket.of(command),
-                                       q_min=sim.hand.q_min[cols], q_max=sim.hand.q_max[cols],
-                                       d_q=sim.controller.dq[cols],
-                                       dt=1.0 / self.config.mapping_rate_hz).dq_ref
+            dq_s = self.passivity.step(dq_s, sim.q_ref[cols], sim.d.qpos[self._act_cols],
+                                       self._k_q, packet=EnergyPacket.of(command),
+                                       q_min=self._q_min, q_max=self._q_max, d_q=self._d_q,
+                                       dt=self._dt).dq_ref
         q_ref = sim.q_ref.copy()
-        q_ref[cols] += dq_s
+        q_ref[self._cols_index] += dq_s
         sim.set_reference(q_ref)
         return self.passivity.energy_out_j() if self.passivity is not None else 0.0
 
@@ -167,67 +297,54 @@ class SlaveNode:
     ) -> tuple[np.ndarray, float]:
         """Δu_m (6,) in {N_s} and Δd_m since the previous command; zero without a command."""
         if command is None:
-            return np.zeros(6), 0.0
-        if not (np.isfinite(command.d_m) and command.d_m > 0.0):
+            return self._zero_du, 0.0
+        d_m = float(command.d_m)
+        if not (math.isfinite(d_m) and d_m > 0.0):
             log.warning("object command with opening d_m=%r ignored (holding)", command.d_m)
-            return np.zeros(6), 0.0
-        sample = MasterSample(
-            np.asarray(command.o_m, dtype=float),
-            pin.exp3(np.asarray(command.rotvec_m, dtype=float)),
-            float(command.d_m),
-        )
-        previous, self._previous = self._previous, sample
-        if previous is None:
+            return self._zero_du, 0.0
+        o_m = np.asarray(command.o_m, dtype=float)
+        rotvec_m = np.asarray(command.rotvec_m, dtype=float)
+        if o_m.shape != (3,) or rotvec_m.shape != (3,):
+            raise ValueError(f"object command o_m {o_m.shape} and rotvec_m {rotvec_m.shape} "
+                             "must be 3-vectors")
+        first = not self._has_previous
+        du = self._du
+        dd = master_increment_kernel(
+            self.R_Ns_Nm, o_m, rotvec_m, d_m, self._previous_o, self._previous_R,
+            self._previous_d, self._motion_scale, self._max_step, self._max_angle, first, du)
+        if first:
+            self._has_previous = True
             self.phase = "teleop"
-            self.s_f = scaling_factor(points, points.mean(axis=0), sample.d_m)
-            return np.zeros(6), 0.0
-        cfg = self.config
-        dt = 1.0 / cfg.mapping_rate_hz
-        dpos = cfg.motion_scale * (self.R_Ns_Nm @ (sample.o_m - previous.o_m))
-        drot = self.R_Ns_Nm @ pin.log3(sample.R_Nm_Bm @ previous.R_Nm_Bm.T)
-        dd = float(np.clip(sample.d_m - previous.d_m, -cfg.max_speed * dt, cfg.max_speed * dt))
-        dpos = _limit(dpos, cfg.max_speed * dt)
-        drot = _limit(drot, cfg.max_angular_speed * dt)
-        return np.concatenate([dpos, drot]), dd
+            self.s_f = scaling_factor(points, points.mean(axis=0), d_m)
+        return du, dd
 
     # --- contacts ------------------------------------------------------------------------
 
     def _update_contacts(self) -> None:
-        self.contacts = self.sim.contacts(self.fingers)
-        self.sim.kin.update(self.sim.q_full)
-        for f, c in self.contacts.items():
-            if c.touching:
-                T = self.sim.kin.distal_pose(f)
-                self._memory[f] = ContactMemory(T.actInv(c.point), c.normal)
+        """Read MuJoCo's contacts, update the joint kinematics and the contact memory."""
+        sim = self.sim
+        self._reader.read(sim.d)
+        sim.kin.update_joints(sim.q_full)
+        reader = self._reader
+        contact_memory_kernel(reader.touching, reader.point, reader.normal, sim.q_full,
+                              self._mem_point, self._mem_normal, self._mem_q, self._mem_valid,
+                              self._mem_distal_ok, self._points, self._normals)
 
-    def _contact_geometry(self) -> tuple[np.ndarray, np.ndarray]:
-        """Contact points (nc, 3) and stacked outward normals (3 nc,) in {N_s}."""
-        points, normals = [], []
-        for f in self.fingers:
-            c = self.contacts[f]
-            if c.touching:
-                points.append(c.point)
-                normals.append(c.normal)
-            else:
-                memory = self._memory[f]
-                points.append(self.sim.kin.distal_pose(f).act(memory.p_distal))
-                normals.append(memory.normal)
-        return np.array(points), np.concatenate(normals)
+    def _contact_geometry(self) -> np.ndarray:
+        """Contact points (nc, 3) in {N_s}: MuJoCo's, or the remembered point carried by the
+        distal link of a finger that does not touch (normals: ``self._normals``, (3 nc,))."""
+        if self._reader.n_touching < len(self.fingers):
+            for k, f in enumerate(self.fingers):
+                if not self._reader.touching[k]:
+                    self._points[k] = self.sim.kin.distal_pose(f).act(self._distal_point(k, f))
+        return self._points
 
-    # --- telemetry -----------------------------------------------------------------------
-
-    def _telemetry(self, cycle: SlaveCycle) -> SlaveTelemetry:
-        lam = cycle.backward.lambda_s
-        return SlaveTelemetry(
-            palm_T_object=self.sim.palm_T_object.tolist(),
-            o_s=cycle.o_s.tolist(),
-            internal_force=cycle.backward.internal_force,
-            contact_force_true={f: c.force.tolist() for f, c in self.contacts.items()},
-            contact_force_est={
-                f: lam[3 * k : 3 * k + 3].tolist() for k, f in enumerate(self.fingers)
-            },
-            q=self.sim.q_full.tolist(),
-            q_ref=self.sim.q_ref.tolist(),
-            phase=self.phase,
-            passivity=self.passivity.telemetry() if self.passivity is not None else {},
-        )
+    def _distal_point(self, k: int, finger: str) -> np.ndarray:
+        """Finger k's last contact point in its distal-joint frame (from its q_full then)."""
+        if not self._mem_distal_ok[k]:
+            model = self.sim.hand.pin
+            pin.forwardKinematics(model, self._fk, self._mem_q[k])
+            T = self._fk.oMi[self.sim.hand.index.distal_joint[finger]]
+            self._mem_distal[k] = T.actInv(self._mem_point[k])
+            self._mem_distal_ok[k] = True
+        return self._mem_distal[k]

@@ -49,24 +49,33 @@ class Fault(NamedTuple):
         return f"node '{self.node}'{where}: {self.reason}"
 
 
-def stale_limit_s(period_s: float, network: NetworkConfig | None = None) -> float:
-    """Largest receipt age of a fresh input; ``network`` given for an impaired stream."""
-    limit = STALE_PERIODS * period_s
+class StaleLimit(NamedTuple):
+    """The stale limit of one stream as ``periods * period_s + extra_s`` (module docstring)."""
+
+    periods: float
+    extra_s: float
+
+    def of(self, period_s: float) -> float:
+        return self.periods * period_s + self.extra_s
+
+
+def stale_limit(network: NetworkConfig | None = None) -> StaleLimit:
+    """The limit's terms; ``network`` given for an impaired stream."""
     if network is None:
-        return limit
+        return StaleLimit(STALE_PERIODS, 0.0)
     if network.loss >= 1.0:
-        return math.inf
+        return StaleLimit(STALE_PERIODS, math.inf)
     loss_run = 0 if network.loss <= 0.0 else math.ceil(
         math.log(LOSS_RUN_PROBABILITY) / math.log(network.loss)
     )
     reorder = REORDER_HOLD_S if network.reorder > 0.0 else 0.0
-    return (
-        limit
-        + 2e-3 * network.jitter_ms
-        + reorder
-        + network.longest_outage_s
-        + loss_run * period_s
-    )
+    return StaleLimit(STALE_PERIODS + loss_run,
+                      2e-3 * network.jitter_ms + reorder + network.longest_outage_s)
+
+
+def stale_limit_s(period_s: float, network: NetworkConfig | None = None) -> float:
+    """Largest receipt age of a fresh input; ``network`` given for an impaired stream."""
+    return stale_limit(network).of(period_s)
 
 FAULT_TAIL_S = 0.2
 """How long a run goes on after a fault before it stops: the force fade (<= 20 ms) and the

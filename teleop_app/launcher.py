@@ -31,7 +31,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import IO, NamedTuple
+from typing import IO, Any, NamedTuple
 
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
 from teleop_app.cli import EXIT_FAULT, EXIT_OK, InputError
@@ -138,6 +138,7 @@ def run_realtime(
     from teleop_app.scenario import load_scenario
 
     scenario = load_scenario(scenario_path, overrides)  # InputError before any process
+    _compile_kernels_once(scenario)
     scenario_path, out_dir = Path(scenario_path).resolve(), Path(out_dir).resolve()
     unknown = sorted(set(remote_roles) - set(ROLES))
     if unknown:
@@ -194,6 +195,18 @@ def run_realtime(
     return RealtimeResult(code, message, dict(watch.stats), watch.fault,
                           out_dir / RECORDING, session, exit_codes,
                           time.perf_counter() - wall0)
+
+
+def _compile_kernels_once(scenario: Any) -> None:
+    """On a cold kernel cache (a new install or an edited source tree), build the nodes here
+    once: their constructors compile every kernel into the cache, so the node processes load
+    them instead of all compiling the same kernels at once on two cores (~4x slower)."""
+    from mapping.jit import cache_is_cold
+    from teleop_app.system import build_nodes
+
+    if cache_is_cold():
+        log.warning("compiling the numba kernels once (new install or edited source): ~30 s")
+        build_nodes(scenario)
 
 
 def _spawn(cmd: list[str], log_path: Path, logs: list[IO]) -> subprocess.Popen:

@@ -9,7 +9,8 @@ master <-> slave streams pass the seeded impairment; the seed is used for nothin
 
 ``on_message(key, msg, t)`` sees every published message with ``key = "<node>/<stream>"``
 (the same key the realtime recorder uses, without the ``teleop/<session>/`` prefix) and
-``t = msg.stamp``, the publisher's step time.
+``t = msg.stamp``, the publisher's step time. A published message is never changed
+afterwards (docs/contracts.md): subscribers and the recorder get the same object.
 """
 
 from __future__ import annotations
@@ -112,25 +113,27 @@ def run_lockstep(
     n_ticks = round(duration_s * base)
     stop_every = max(1, base // 1000)
     published, fault, stopped, t_end_tick = 0, None, False, n_ticks
+    poll, publish = bus.poll, bus.publish
     wall0 = time.perf_counter()
     k = 0
     while k < t_end_tick:
         t = k / base
-        bus.poll(t)
+        poll(t)
         for slot in due_at[k % cycle]:
             inbox = slot.inbox
             outputs = slot.node.step(t, inbox.read(t))
             slot.steps += 1
+            keys, seqs = slot.keys, slot.seq
             for stream, msg in outputs.items():
-                key = slot.key(stream)
+                key = keys.get(stream) or slot.key(stream)
                 if msg.seq:  # the node handed back an object it published before
                     msg = dataclasses.replace(msg)
-                slot.seq[stream] = msg.seq = slot.seq[stream] + 1
+                seqs[stream] = msg.seq = seqs[stream] + 1
                 msg.stamp = t
-                bus.publish(key, msg)
+                publish(key, msg)
                 if on_message is not None:
                     on_message(key, msg, t)
-                published += 1
+            published += len(outputs)
             if fault is None and inbox.faults:
                 fault = next(iter(inbox.faults.values()))
                 t_end_tick = min(n_ticks, k + round(FAULT_TAIL_S * base))

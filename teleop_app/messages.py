@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -38,6 +39,12 @@ class Message:
     seq: int = 0
     stamp: float = 0.0
 
+    #: ``{"type":"<TYPE>","v":<SCHEMA_VERSION>,``: what :meth:`encode` puts before the fields
+    HEAD: ClassVar[bytes]
+
+    def __init_subclass__(cls) -> None:  # no super(): slots=True remade this class
+        cls.HEAD = _head(cls.TYPE)
+
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"type": self.TYPE, "v": SCHEMA_VERSION}
         for name in _field_names(type(self)):
@@ -45,12 +52,21 @@ class Message:
         return d
 
     def encode(self) -> bytes:
-        """JSON bytes; raises ValueError on NaN/inf so a non-finite value never goes out."""
-        d = self.to_dict()
-        data = orjson.dumps(d, default=_float_subclass, option=orjson.OPT_NON_STR_KEYS)
+        """JSON bytes; raises ValueError on NaN/inf so a non-finite value never goes out.
+
+        The :attr:`HEAD` and :meth:`encode_fields` without its ``{``: no dict is built.
+        """
+        data = self.encode_fields()
         if b"null" in data:  # orjson writes NaN/inf as null: let the strict encoder raise
-            _STRICT_ENCODER.encode(d)
-        return data
+            _STRICT_ENCODER.encode(self.to_dict())
+        return self.HEAD + data[1:]
+
+    def encode_fields(self) -> bytes:
+        """The fields alone as one JSON object (orjson writes the dataclass, fields in order).
+
+        Unchecked: NaN/inf come out as ``null`` (see :func:`refuse_null`).
+        """
+        return _dumps(self, default=_float_subclass, option=_OPTIONS)
 
     @classmethod
     def json_schema(cls) -> dict[str, Any]:
@@ -83,6 +99,38 @@ def _float_subclass(obj: object) -> float:
     if isinstance(obj, float):
         return float(obj)
     raise TypeError(f"Object of type {type(obj).__name__} is not JSON serializable")
+
+
+def encode_fields_of(msgs: Sequence[Message]) -> bytes:
+    """One JSON array of the messages' :meth:`~Message.encode_fields` objects, unchecked: one
+    orjson call for a batch (the recording writer parses it back; see record_writer)."""
+    return _dumps(msgs, default=_float_subclass, option=_OPTIONS)
+
+
+def refuse_null(payload: bytes) -> None:
+    """ValueError if a JSON payload holds a ``null`` (a NaN/inf that :meth:`encode_fields` let
+    through: no message field may be null); ``null`` inside a string is fine."""
+    if b"null" in payload and _holds_none(orjson.loads(payload)):
+        raise ValueError("Out of range float values are not JSON compliant")
+
+
+def _holds_none(value: Any) -> bool:
+    if value is None:
+        return True
+    if isinstance(value, dict):
+        value = value.values()
+    elif not isinstance(value, list):
+        return False
+    return any(_holds_none(v) for v in value)
+
+
+def _head(type_name: str) -> bytes:
+    return orjson.dumps({"type": type_name, "v": SCHEMA_VERSION})[:-1] + b","
+
+
+Message.HEAD = _head(Message.TYPE)
+_dumps = orjson.dumps
+_OPTIONS = orjson.OPT_NON_STR_KEYS
 
 
 @functools.cache

@@ -12,7 +12,8 @@ A node is called by a runner (lockstep or realtime) at its own rate::
 - ``outputs`` maps a stream name of this node (``"state"``, ``"force_cmd"`` …) to the message
   to publish this cycle; a stream may be absent in a cycle (e.g. sent at a lower rate).
   The runtime publishes it as ``teleop/<session>/<node.name>/<stream>`` and fills in the
-  sequence number and the sender's timestamp.
+  sequence number and the sender's timestamp. A returned message belongs to the runtime
+  from then on: the node never changes it (nor its lists) again; inputs are read-only.
 """
 
 from __future__ import annotations

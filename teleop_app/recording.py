@@ -10,13 +10,14 @@ finalised (no summary, truncated chunk) up to its last complete record.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import struct
 import threading
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Header, Message, Metadata, Schema
@@ -43,6 +44,58 @@ def stream_key(key: str) -> str:
     return "/".join(parts[-2:])
 
 
+class McapFile:
+    """The MCAP file itself: header and metadata, then channels and messages, then the summary.
+
+    After :meth:`flush` every finished chunk is with the OS, so a killed process loses at most
+    the open chunk. Not thread-safe (see :class:`McapRecorder`).
+    """
+
+    def __init__(self, file: BinaryIO, metadata: Mapping[str, str] | None = None) -> None:
+        self._file = file
+        self._writer = Writer(file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library="teleop")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        if metadata:
+            self._writer.add_metadata(METADATA_NAME, {k: str(v) for k, v in metadata.items()})
+        file.flush()
+
+    def channel(self, topic: str, type_name: str, schema: bytes) -> int:
+        """The id of ``topic``'s channel, registered (with its schema) on first use."""
+        channel = self._channels.get(topic)
+        if channel is None:
+            schema_id = self._schemas.get(type_name)
+            if schema_id is None:
+                schema_id = self._schemas[type_name] = self._writer.register_schema(
+                    name=type_name, encoding="jsonschema", data=schema)
+            channel = self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=schema_id)
+        return channel
+
+    def add(self, channel: int, t: float, stamp: float, seq: int, data: bytes) -> None:
+        """One message: log time ``t`` and publish time ``stamp`` in s, ``seq`` mod 2**32."""
+        self._writer.add_message(channel, max(0, round(t * 1e9)), data,
+                                 max(0, round(stamp * 1e9)), seq & 0xFFFFFFFF)
+
+    def flush(self) -> None:
+        """Hand what is written to the OS (cheap unless a chunk was just finished)."""
+        self._file.flush()
+
+    def close(self) -> None:
+        """Write the summary and close the file."""
+        try:
+            self._writer.finish()
+        finally:
+            self._file.close()
+
+
+@functools.cache
+def json_schema(cls: type[messages.Message]) -> bytes:
+    """The channel schema of a message class, as stored in the file."""
+    return json.dumps(cls.json_schema()).encode()
+
+
 class McapRecorder:
     """Write messages to an MCAP file: ``write(key, msg, t)`` then ``close()``.
 
@@ -52,35 +105,11 @@ class McapRecorder:
     def __init__(self, path: str | Path, metadata: Mapping[str, str] | None = None) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = self.path.open("wb")
-        self._writer = Writer(self._file, chunk_size=CHUNK_SIZE,
-                              compression=CompressionType.ZSTD)
-        self._writer.start(profile=PROFILE, library="teleop")
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
+        self._file = McapFile(self.path.open("wb"), metadata)
         self._channel_of_key: dict[str, int] = {}  # bus key as given to write() -> channel id
         self._closed = False
         self._lock = threading.Lock()
         self.count = 0
-        if metadata:
-            self._writer.add_metadata(METADATA_NAME, {k: str(v) for k, v in metadata.items()})
-        self._file.flush()
-
-    def _channel(self, key: str, msg: messages.Message) -> int:
-        channel = self._channels.get(key)
-        if channel is None:
-            schema = self._schemas.get(msg.TYPE)
-            if schema is None:
-                schema = self._writer.register_schema(
-                    name=msg.TYPE, encoding="jsonschema",
-                    data=json.dumps(type(msg).json_schema()).encode(),
-                )
-                self._schemas[msg.TYPE] = schema
-            channel = self._writer.register_channel(
-                topic=key, message_encoding="json", schema_id=schema
-            )
-            self._channels[key] = channel
-        return channel
 
     def write(self, key: str, msg: messages.Message, t: float) -> None:
         """Record ``msg`` published on ``key`` at run time ``t`` (s)."""
@@ -90,13 +119,11 @@ class McapRecorder:
                 raise RuntimeError(f"recording {self.path} is closed")
             channel = self._channel_of_key.get(key)
             if channel is None:
-                channel = self._channel_of_key[key] = self._channel(stream_key(key), msg)
-            self._writer.add_message(
-                channel, max(0, round(t * 1e9)), data, max(0, round(msg.stamp * 1e9)),
-                msg.seq & 0xFFFFFFFF,
-            )
+                channel = self._channel_of_key[key] = self._file.channel(
+                    stream_key(key), msg.TYPE, json_schema(type(msg)))
+            self._file.add(channel, t, msg.stamp, msg.seq, data)
+            self._file.flush()
             self.count += 1
-            self._file.flush()  # cheap unless a chunk was just finished
 
     def close(self) -> None:
         """Write the summary and close the file (idempotent)."""
@@ -104,10 +131,7 @@ class McapRecorder:
             if self._closed:
                 return
             self._closed = True
-            try:
-                self._writer.finish()
-            finally:
-                self._file.close()
+            self._file.close()
 
     def __enter__(self) -> McapRecorder:
         return self

@@ -60,21 +60,22 @@ def _as_dicts(stats: Any) -> list[dict[str, Any]]:
 
 
 def run_lockstep_scenario(scenario: Any, out_dir: Path) -> RunOutcome:
-    """All nodes in this process on a simulated clock, every message recorded."""
+    """All nodes in this process on a simulated clock, every message recorded.
+
+    A writer process writes the recording (it starts while the nodes are built); it is
+    finalised before this returns, also when the run raises.
+    """
     from teleop_app.lockstep import run_lockstep
-    from teleop_app.recording import McapRecorder
+    from teleop_app.record_writer import OffloadedRecorder
     from teleop_app.system import build_nodes
 
-    nodes = build_nodes(scenario)
-    recorder = McapRecorder(out_dir / RECORDING, recording_metadata(scenario, "lockstep"))
     interrupted = threading.Event()
-    try:
-        with _sigint_sets(interrupted):
-            result = run_lockstep(nodes, scenario.scenario.duration_s, scenario.network,
-                                  scenario.scenario.seed, on_message=recorder.write,
-                                  stop=interrupted.is_set)
-    finally:
-        recorder.close()
+    with _sigint_sets(interrupted), OffloadedRecorder(
+            out_dir / RECORDING, recording_metadata(scenario, "lockstep")) as recorder:
+        nodes = build_nodes(scenario)
+        result = run_lockstep(nodes, scenario.scenario.duration_s, scenario.network,
+                              scenario.scenario.seed, on_message=recorder.write,
+                              stop=interrupted.is_set)
     runner = {"mode": "lockstep", "simulated_s": result.duration_s, "wall_s": result.wall_s,
               "real_time_factor": result.real_time_factor, "published": result.published,
               "dropped": result.dropped}

@@ -171,3 +171,21 @@ def test_the_real_nodes_are_bit_for_bit_reproducible_and_the_seed_drives_the_cha
     assert r1.fault is None and sum(r1.dropped.values()) > 0
     assert log1 == log2 and r1.counters == r2.counters
     assert r1.counters != r3.counters and log1 != log3
+
+
+def test_the_real_nodes_never_change_a_message_after_publishing_it():
+    """docs/contracts.md: subscribers and the recorder share the published objects, so a
+    message encoded when published must encode the same at the end of the run."""
+    from pathlib import Path
+
+    from teleop_app.scenario import load_scenario
+    from teleop_app.system import build_nodes
+
+    scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "squeeze.toml",
+                             ["scenario.duration_s=0.3"])
+    log = []
+    run_lockstep(build_nodes(scenario), 0.3, scenario.network, 1,
+                 on_message=lambda k, m, t: log.append((k, m, m.encode())))
+    assert len({k for k, _, _ in log}) == 8
+    changed = [(k, m.seq) for k, m, data in log if m.encode() != data]
+    assert changed == []

@@ -52,9 +52,9 @@ def test_object_increment_is_the_rigid_motion_of_the_two_points():
 def test_pure_squeeze_renders_equal_and_opposite_forces_resisting_the_squeeze(xi):
     mg = master_grasp(P1, P2)
     f = rendered_forces(mg, np.zeros(6), xi, scale=1.0, max_force_n=12.0)
-    assert np.allclose(f.thumb, -f.index)
-    assert np.allclose(np.cross(f.thumb, E), 0.0, atol=1e-12)  # along p2 − p1
-    assert f.thumb @ E == pytest.approx(-xi / np.sqrt(2))  # thumb pushed away from index
+    assert np.allclose(f[0], -f[1])
+    assert np.allclose(np.cross(f[0], E), 0.0, atol=1e-12)  # along p2 − p1
+    assert f[0] @ E == pytest.approx(-xi / np.sqrt(2))  # thumb pushed away from index
     assert np.linalg.norm(np.concatenate(f)) == pytest.approx(xi)  # ‖N_Gm ξ‖ = ξ
     lam = master_contact_forces(mg, np.zeros(6), xi)
     G = grasp_matrix(np.vstack([P1, P2]), 0.5 * (P1 + P2))
@@ -65,8 +65,8 @@ def test_pure_force_renders_equal_forces_on_both_fingers_opposite_to_the_slave_p
     mg = master_grasp(P1, P2)
     w_s = np.array([0.0, 0.0, 0.49, 0.0, 0.0, 0.0])  # slave fingers hold a 50 g cube up
     f = rendered_forces(mg, w_s, 0.0, scale=2.0, max_force_n=12.0)
-    assert np.allclose(f.thumb, f.index)
-    assert np.allclose(f.thumb, [0.0, 0.0, -0.49])  # the operator feels it heavy: 2 × ½ × w
+    assert np.allclose(f[0], f[1])
+    assert np.allclose(f[0], [0.0, 0.0, -0.49])  # the operator feels it heavy: 2 × ½ × w
 
 
 def test_moment_is_rendered_as_a_couple_and_walls_add_unscaled():
@@ -74,12 +74,12 @@ def test_moment_is_rendered_as_a_couple_and_walls_add_unscaled():
     m = np.array([0.01, -0.02, 0.005])
     f = rendered_forces(mg, np.concatenate([np.zeros(3), m]), 0.0, 1.0, 12.0)
     r1, r2 = P1 - mg.o_m, P2 - mg.o_m
-    m_rendered = np.cross(r1, f.thumb) + np.cross(r2, f.index)
-    assert np.allclose(f.thumb + f.index, 0.0, atol=1e-12)
+    m_rendered = np.cross(r1, f[0]) + np.cross(r2, f[1])
+    assert np.allclose(f[0] + f[1], 0.0, atol=1e-12)
     assert np.allclose(m_rendered, -(m - (m @ E) * E))  # minus its renderable part
     wall = np.array([0.0, 0.0, -2.0, 0.0, 0.0, 0.0])
     f = rendered_forces(mg, np.zeros(6), 0.0, scale=5.0, max_force_n=12.0, w_env=wall)
-    assert np.allclose(f.thumb, [0.0, 0.0, -1.0]) and np.allclose(f.index, [0.0, 0.0, -1.0])
+    assert np.allclose(f[0], [0.0, 0.0, -1.0]) and np.allclose(f[1], [0.0, 0.0, -1.0])
 
 
 def test_limits_scale_both_fingers_together():
@@ -87,17 +87,20 @@ def test_limits_scale_both_fingers_together():
     w_s = np.array([10.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     f = rendered_forces(mg, w_s, 20.0, scale=1.0, max_force_n=6.0)
     free = rendered_forces(mg, w_s, 20.0, scale=1.0, max_force_n=1e9)
-    norms = [np.linalg.norm(f.thumb), np.linalg.norm(f.index)]
+    norms = [np.linalg.norm(f[0]), np.linalg.norm(f[1])]
     assert max(norms) == pytest.approx(6.0)
-    k = 6.0 / max(np.linalg.norm(free.thumb), np.linalg.norm(free.index))
-    assert np.allclose(f.thumb, k * free.thumb) and np.allclose(f.index, k * free.index)
+    k = 6.0 / max(np.linalg.norm(free[0]), np.linalg.norm(free[1]))
+    assert np.allclose(f[0], k * free[0]) and np.allclose(f[1], k * free[1])
     small = np.ones((2, 3))
-    assert np.array_equal(limit_forces(small, 12.0), small)  # under the limit: untouched
+    out = np.empty((2, 3))
+    limit_forces(small, 12.0, out)
+    assert np.array_equal(out, small)  # under the limit: untouched
     with pytest.raises(ValueError):
         master_contact_forces(mg, np.zeros(6), -1.0)
 
 
 def test_rotate_wrench_rotates_force_and_moment():
     R = Rotation.from_rotvec([0.0, 0.0, np.pi / 2]).as_matrix()
-    w = rotate_wrench(R, np.array([1.0, 0, 0, 0, 2.0, 0]))
+    w = np.empty(6)
+    rotate_wrench(R, np.array([1.0, 0, 0, 0, 2.0, 0]), w)
     assert np.allclose(w, [0, 1.0, 0, -2.0, 0, 0])

@@ -280,7 +280,7 @@ def test_devices_at_4_khz_with_the_station_at_1_khz():
 def test_averager_returns_none_when_empty():
     av = ObjectAverager()
     assert av.take() is None
-    av.add(np.zeros(3), np.array([0.0, 0.05, 0.0]))
+    av.add(np.array([[0.0, 0.0, 0.0], [0.0, 0.05, 0.0]]))
     vo = av.take()
     assert vo.d_m == pytest.approx(0.05) and av.take() is None
 

@@ -8,6 +8,7 @@ import pytest
 
 from devices.config import Keyframe, MasterConfig, OperatorConfig
 from devices.node import DeviceNode
+from devices.omega3 import FingerLoad
 from devices.operator import (
     TRACE_COLUMNS,
     FingerTrace,
@@ -16,6 +17,7 @@ from devices.operator import (
     read_trace_csv,
     trace_from_keyframes,
 )
+from devices.sdk import SimulatedOmega3
 from teleop_app.messages import ForceCommand
 
 MASTER = MasterConfig()
@@ -107,3 +109,41 @@ def test_a_rendered_force_pushes_the_finger_off_its_trace_by_f_over_k():
     assert state.status == "ok" and state.force_enabled
     assert np.allclose(state.f_Nm, f)
     assert np.allclose(offset, np.divide(f, 250.0), atol=2e-5)  # 0.01 mm quantisation
+
+
+def test_node_step_is_the_driver_api_in_one_kernel():
+    """The node's one-kernel step does exactly what enable_force, set_force and tick with the
+    trace's FingerLoad do on a driver of its own (watchdog, disable/enable, saturation)."""
+    op = OperatorConfig(keyframes=(Keyframe(0.0, THUMB, INDEX),
+                                   Keyframe(1.0, (0.03, -0.02, 0.05), (0.03, 0.02, 0.05))))
+    node = DeviceNode.from_config("thumb", MASTER, op)
+    trace = operator_trace(op, MASTER).thumb
+    dev = SimulatedOmega3(MASTER.thumb, p0_Nm=trace.at(0.0)[0])
+    dev.open()
+    h = 1e-3
+    statuses = set()
+    for k in range(1500):
+        t = k * h
+        cmd = None
+        if not 700 <= k < 800:  # a gap: the watchdog trips
+            cmd = ForceCommand(f_Nm=[12.0 * math.sin(3 * t), 9.0, -14.0 * math.cos(t)],
+                               enable=not 1000 <= k < 1100, seq=k + 1, stamp=t)
+        state = node.step(t, {"master/force_thumb": cmd})["state"]
+        if cmd is not None:
+            if cmd.enable != dev.is_force_enabled():
+                dev.enable_force(cmd.enable)
+            if cmd.enable:
+                dev.set_force(cmd.f_Nm)
+        p, v = trace.at(t + h)
+        dev.tick(h, FingerLoad(op.mass_kg, op.stiffness_n_per_m, op.damping_ns_per_m, p, v))
+        assert state.p_Nm == list(dev.get_position()) and state.v_Nm == list(dev.get_velocity())
+        assert state.f_Nm == list(dev.get_force()) and state.operator_target_Nm == list(p)
+        assert (state.status, state.force_enabled) == (dev.get_status(), dev.is_force_enabled())
+        statuses.add(state.status)
+    assert statuses == {"ok", "watchdog"}
+
+
+def test_node_refuses_a_non_finite_force_like_the_driver():
+    node = DeviceNode.from_config("index", MASTER, OperatorConfig())
+    with pytest.raises(ValueError, match="non-finite"):
+        node.step(0.0, {"master/force_index": ForceCommand(f_Nm=[math.nan, 0.0, 0.0], seq=1)})

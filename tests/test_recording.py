@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
 
+from teleop_app import messages
 from teleop_app.cli import InputError
 from teleop_app.messages import DeviceState, MasterTelemetry, SlaveTelemetry, decode
+from teleop_app.record_writer import OffloadedRecorder
 from teleop_app.recording import McapRecorder, read_metadata, read_recording, stream_key
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -160,3 +164,147 @@ def test_concurrent_writers_lose_nothing(tmp_path):
     for key, msg, _ in read_recording(path):
         by_key.setdefault(key, []).append(msg.seq)
     assert by_key == {f"{n}/state": list(range(1, 2001)) for n in ("a", "b", "c", "d")}
+
+
+# --- the lockstep runner's recorder: a writer process fed batches over a pipe ---------------
+
+
+def odd_messages():
+    """Every message type, with values whose JSON must survive the writer's parse and re-write."""
+    from teleop_app.messages import message_types
+
+    floats = [-0.0, 1e-7, 5e-324, 1.7976931348623157e308, 0.1 + 0.2, -123456.789, 3.0]
+    for i, cls in enumerate(message_types().values()):
+        msg = cls(seq=2**33 + i, stamp=0.1 * i)
+        for f in dataclasses.fields(cls)[2:]:
+            value = {float: floats[i % len(floats)], int: -7, bool: True,
+                     str: 'é "q" \\ \n ☃'}.get(type(getattr(msg, f.name)))
+            if isinstance(getattr(msg, f.name), list):
+                value = floats
+            elif isinstance(getattr(msg, f.name), dict):
+                value = {"thumb": floats[:3], "ü": -1e-300}
+            setattr(msg, f.name, value)
+        yield f"odd/{cls.TYPE}", msg, 0.1 * i
+    # objects inside a list that open like a message: the writer cannot cut the batch there
+    nested = [{"seq": 1, "stamp": 2.0}, {"seq": 2}]
+    yield "odd/nested", MasterTelemetry(seq=1, p_Nm_thumb=nested), 1.0
+    yield "odd/base", messages.Message(seq=5, stamp=1e-3), 1.0  # no field after the stamp
+
+
+def test_offloaded_recording_is_byte_for_byte_a_direct_one(tmp_path):
+    written = [*sample_messages(3000), *odd_messages()]
+    with McapRecorder(tmp_path / "direct.mcap", {"scenario": "x"}) as rec:
+        for key, msg, t in written:
+            rec.write(key, msg, t)
+    with OffloadedRecorder(tmp_path / "offloaded.mcap", {"scenario": "x"}, batch=50) as rec:
+        for key, msg, t in written:
+            rec.write(key, msg, t)
+        assert rec.count == len(written)
+    assert rec.count == len(written)
+    direct = (tmp_path / "direct.mcap").read_bytes()
+    assert (tmp_path / "offloaded.mcap").read_bytes() == direct
+    with (tmp_path / "offloaded.mcap").open("rb") as fh:  # finalised: summary and statistics
+        assert make_reader(fh).get_summary().statistics.message_count == len(written)
+
+
+def test_offloaded_recorder_refuses_nan_and_writes_after_close(tmp_path):
+    path = tmp_path / "r.mcap"
+    rec = OffloadedRecorder(path, batch=10)
+    for i in range(1, 30):
+        rec.write("master/telemetry", MasterTelemetry(seq=i, d_m=float("nan") if i == 14 else 0.06),
+                  i * 1e-3)
+    with pytest.raises(ValueError, match="NaN/inf"):
+        rec.close()
+    rec.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        rec.write("master/telemetry", MasterTelemetry(), 0.0)
+    assert [m.seq for _, m, _ in read_recording(path)] == list(range(1, 14))  # up to the NaN
+
+
+OFFLOADED_WRITER = textwrap.dedent("""
+    import os, signal, sys
+    from teleop_app.messages import MasterTelemetry
+    from teleop_app.record_writer import OffloadedRecorder
+    rec = OffloadedRecorder(sys.argv[1], {"run": "crash"}, batch=100)
+    for i in range(int(sys.argv[2])):
+        rec.write("master/telemetry", MasterTelemetry(seq=i + 1, stamp=i * 1e-3), i * 1e-3)
+    print(rec._process.pid, flush=True)
+    signal.pause()
+""")
+
+
+def _wait_gone(pid: int, timeout_s: float = 30.0) -> None:
+    """Until ``pid`` is gone or a zombie (it is not our child: nobody here reaps it)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError):
+            return
+        if state in "ZX":
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"writer {pid} still running {timeout_s} s after its parent died")
+
+
+def test_sigkilling_the_stepping_process_leaves_a_finalised_recording(tmp_path):
+    path = tmp_path / "crash.mcap"
+    proc = subprocess.Popen([sys.executable, "-c", OFFLOADED_WRITER, str(path), "1250"],
+                            stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        writer_pid = int(proc.stdout.readline())
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    _wait_gone(writer_pid)  # end of its input: it finishes the file
+    seqs = [m.seq for _, m, _ in read_recording(path)]
+    assert seqs == list(range(1, 1201))  # every sent batch of 100, not the 50 left unsent
+    with path.open("rb") as fh:
+        assert make_reader(fh).get_summary().statistics.message_count == 1200
+    assert read_metadata(path) == {"run": "crash"}
+
+
+class _Failing:
+    """A 1 kHz node that raises at ``t = 0.3`` s."""
+
+    name, rate_hz, subscriptions = "thumb", 1000.0, ()
+
+    def step(self, t, inputs):
+        if t >= 0.3:
+            raise RuntimeError("node failed")
+        return {"state": DeviceState(p_Nm=[t, 0.0, 0.0])}
+
+
+def test_a_lockstep_run_that_raises_leaves_a_finalised_recording(tmp_path, monkeypatch):
+    from teleop_app import system
+    from teleop_app.run import RECORDING, run_lockstep_scenario
+    from teleop_app.scenario import load_scenario
+
+    monkeypatch.setattr(system, "build_nodes", lambda scenario: [_Failing()])
+    scenario = load_scenario(ROOT / "scenarios" / "hold.toml")
+    with pytest.raises(RuntimeError, match="node failed"):
+        run_lockstep_scenario(scenario, tmp_path)
+    path = tmp_path / RECORDING
+    read = list(read_recording(path))
+    assert [m.seq for _, m, _ in read] == list(range(1, 301))  # t = 0 .. 0.299
+    assert read_metadata(path)["runner"] == "lockstep"
+    with path.open("rb") as fh:
+        assert make_reader(fh).get_summary().statistics.message_count == 300
+
+
+def test_encode_is_the_json_of_the_fields_behind_the_head():
+    import orjson
+
+    from teleop_app.messages import encode_fields_of, message_types, refuse_null
+
+    for cls in message_types().values():
+        msg = cls(seq=3, stamp=0.25)
+        assert msg.encode() == orjson.dumps(msg.to_dict(), option=orjson.OPT_NON_STR_KEYS)
+        assert msg.encode() == msg.HEAD + msg.encode_fields()[1:]
+        assert decode(msg.encode()) == msg
+    batch = [DeviceState(seq=1, status="null"), MasterTelemetry(seq=2, d_m=float("inf"))]
+    assert orjson.loads(encode_fields_of(batch)) == [orjson.loads(m.encode_fields()) for m in batch]
+    refuse_null(batch[0].encode())  # "null" in a string is a string
+    with pytest.raises(ValueError, match="Out of range"):
+        refuse_null(batch[1].encode_fields())

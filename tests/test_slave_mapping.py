@@ -213,3 +213,24 @@ def test_collinear_contacts_give_the_documented_minimum_norm_result():
         assert np.isfinite(a).all()
         np.testing.assert_allclose(a, b, atol=1e-9 * max(np.abs(b).max(), 1e-6))
     assert np.abs(fast.G @ (fast.K @ fast.forward.dp_if)).max() < 1e-10
+
+
+def test_certified_factorisations_match_the_svd_and_refuse_what_they_cannot_certify():
+    """J⁻¹ and the QR null space of G replace the SVDs only when the bounds allow it."""
+    from mapping.linalg import certified_inverse_kernel, certified_null_space_kernel, svd
+
+    g, G, _ = grasp(3, seed=9)
+    inv, ok = certified_inverse_kernel(g.J, 5e-3, 1e-9)
+    assert ok
+    np.testing.assert_allclose(inv, np.linalg.pinv(g.J), rtol=0, atol=1e-12 * np.abs(inv).max())
+    J = g.J.copy()
+    J[:, 2] = J[:, 1]  # singular: needs the damped SVD route
+    assert not certified_inverse_kernel(J, 5e-3, 1e-9)[1]
+    assert not certified_inverse_kernel(g.J, 10.0, 1e-9)[1]  # σ_min below the threshold
+    Qt, ok = certified_null_space_kernel(G, 1e-9)  # rows: a basis of R(Gᵀ) = N(G)^⊥
+    assert ok
+    N_svd = svd(G).null()
+    np.testing.assert_allclose(np.eye(9) - Qt.T @ Qt, N_svd @ N_svd.T, atol=1e-14)
+    np.testing.assert_allclose(Qt @ Qt.T, np.eye(6), atol=1e-14)
+    collinear = grasp_matrix(np.array([[-0.015, 0, 0], [0.0, 0, 0], [0.015, 0, 0]]), np.zeros(3))
+    assert not certified_null_space_kernel(collinear, 1e-9)[1]  # rank 5: the SVD decides

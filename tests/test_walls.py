@@ -7,25 +7,30 @@ import pytest
 from devices.config import Keyframe, MasterConfig, OperatorConfig, WallsConfig
 from devices.master_station import MasterStation
 from devices.node import DeviceNode
-from devices.walls import wall_force
+from devices.walls import wall_force, wall_params
 from teleop_app.lockstep import run_lockstep
 from teleop_app.messages import ForceCommand, ObjectFeedback
 
 BOX = WallsConfig(lower_Nm=(-0.02, -0.03, -0.04), upper_Nm=(0.02, 0.03, 0.01))
 
 
+def walls(p, v, cfg=BOX):
+    """The compiled wall law on plain 3-tuples."""
+    return wall_force(np.array(p, dtype=float), np.array(v, dtype=float), wall_params(cfg))
+
+
 def test_wall_law_inside_outside_unilateral_and_capped():
-    assert wall_force((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), BOX) == (0.0, 0.0, 0.0)
-    f = wall_force((0.0, 0.0, 0.012), (0.0, 0.0, 0.01), BOX)  # 2 mm in, moving in
+    assert walls((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), BOX) == (0.0, 0.0, 0.0)
+    f = walls((0.0, 0.0, 0.012), (0.0, 0.0, 0.01), BOX)  # 2 mm in, moving in
     assert f == pytest.approx((0.0, 0.0, -2000 * 0.002 - 5.0 * 0.01))
-    f = wall_force((-0.021, 0.0, 0.0), (0.0, 0.0, 0.0), BOX)  # 1 mm below the lower x face
+    f = walls((-0.021, 0.0, 0.0), (0.0, 0.0, 0.0), BOX)  # 1 mm below the lower x face
     assert f == pytest.approx((2.0, 0.0, 0.0))
     # leaving fast: the damper would pull toward the wall, the wall never pulls
-    assert wall_force((0.0, 0.0, 0.0101), (0.0, 0.0, -1.0), BOX) == (0.0, 0.0, 0.0)
-    f = np.array(wall_force((0.03, 0.04, 0.02), (0.0, 0.0, 0.0), BOX))  # a corner, deep
+    assert walls((0.0, 0.0, 0.0101), (0.0, 0.0, -1.0), BOX) == (0.0, 0.0, 0.0)
+    f = np.array(walls((0.03, 0.04, 0.02), (0.0, 0.0, 0.0), BOX))  # a corner, deep
     assert np.linalg.norm(f) == pytest.approx(BOX.max_force_n)
     assert np.allclose(f / np.linalg.norm(f), np.array([-1.0, -1.0, -1.0]) / np.sqrt(3))
-    assert wall_force((1.0, 1.0, 1.0), (0, 0, 0), WallsConfig(enabled=False)) == (0.0, 0.0, 0.0)
+    assert walls((1.0, 1.0, 1.0), (0, 0, 0), WallsConfig(enabled=False)) == (0.0, 0.0, 0.0)
 
 
 def _hold(thumb, index):
@@ -41,7 +46,7 @@ def test_one_device_pushing_2_n_into_a_2000_n_per_m_wall_settles_at_1_mm():
     cmd, pen = None, []
     for k in range(3000):  # the wall is rendered from the last published state (one cycle)
         state = node.step(k * 1e-3, {"master/force_index": cmd})["state"]
-        cmd = ForceCommand(f_Nm=list(wall_force(tuple(state.p_Nm), tuple(state.v_Nm), BOX)),
+        cmd = ForceCommand(f_Nm=list(walls(state.p_Nm, state.v_Nm)),
                            seq=k)
         pen.append(state.p_Nm[2] - wall_z)
     settled = np.array(pen[-500:])

@@ -1,9 +1,10 @@
 """Bench section ``devices``: one DeviceNode step and one MasterStation step.
 
-Targets (issue 4 §7): device node ≤ 20 µs p50 (two devices at 4 kHz fit in one core),
-master station ≤ 50 µs p50. The nodes run in a closed loop as in lockstep (commands stamped
-like the runtime does) with a synthetic slave feedback at f_s (a hold wrench plus a slowly
-varying squeeze), the operator moving through three keyframes and the walls engaged.
+Targets: device node ≤ 7 µs p50 (its share of the lockstep budget, 90 µs CPU per simulated
+ms for the whole run; issue 4 §7 asked ≤ 20 µs), master station ≤ 50 µs p50. The nodes run
+in a closed loop as in lockstep (commands stamped like the runtime does) with a synthetic
+slave feedback at f_s (a hold wrench plus a slowly varying squeeze), the operator moving
+through three keyframes and the walls engaged.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from passivity.layer import MasterPassivity
 from teleop_app.bench import timing_case
 from teleop_app.messages import ObjectFeedback
 
-TARGET_DEVICE_P50_US = 20.0
+TARGET_DEVICE_P50_US = 7.0
 TARGET_MASTER_P50_US = 50.0
 
 

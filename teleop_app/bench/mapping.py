@@ -3,8 +3,11 @@
 A cycle is the J stack (:func:`mapping.grasp.stack_jacobians` of the per-contact 3 × nq
 Jacobians) and :func:`mapping.slave_mapping.slave_mapping_cycle`: o_s, G, K, the forward map
 (Γ and R(P N_V) through the identities of that module, Δq_s = J# Δp_s) and the backward map
-(λ_s, w_s, internal force), all from one SVD of J and one of G. ``naive`` is the same J stack
-and :func:`mapping.slave_mapping.slave_cycle_reference`, the cycle composed of separate
+(λ_s, w_s, internal force), one compiled kernel from one factorisation of J and one of G
+(J⁻¹ and a QR of Gᵀ when their conditioning is certified, else the SVDs). ``bound`` is the
+node's per-cycle call, :meth:`mapping.slave_mapping.SlaveMapping.cycle` with the stiffnesses
+and gains bound once (the given J, no stack). ``naive`` is the same J stack and
+:func:`mapping.slave_mapping.slave_cycle_reference`, the cycle composed of separate
 pinv/null/svd calls (V, P, N_V, E_v, Γ, Γ_uc#, J#, (Jᵀ)#, G#). The grasp is
 :func:`mapping.analysis.example_grasp`.
 """
@@ -15,7 +18,7 @@ import numpy as np
 
 from mapping.analysis import example_grasp
 from mapping.grasp import stack_jacobians
-from mapping.slave_mapping import slave_cycle_reference, slave_mapping_cycle
+from mapping.slave_mapping import SlaveMapping, slave_cycle_reference, slave_mapping_cycle
 from teleop_app.bench import time_call
 
 CONTACTS = (2, 3, 4, 5)
@@ -41,13 +44,21 @@ def run(quick: bool) -> dict:
         def naive_cycle(b=blocks, p=g.contact_points, r=rest):
             return slave_cycle_reference(p, stack_jacobians(b), *r)
 
+        bound_map = SlaveMapping(nc, 3, nq, g.Kc, g.Kq, k_if=200.0)
+
+        def bound_cycle(m=bound_map, p=g.contact_points, J=g.J, n_=g.normals, du=du_m, t=tau):
+            return m.cycle(p, J, n_, du, -1e-4, t, 1.0)
+
         fast = time_call(fast_cycle, n)
+        bound = time_call(bound_cycle, n)
         naive = time_call(naive_cycle, n)
-        cases.append({"name": f"cycle nc={nc} nq={nq}", "contacts": nc, "joints": nq, **fast})
-        cases.append({"name": f"naive nc={nc} nq={nq}", "contacts": nc, "joints": nq, **naive})
+        for label, case in (("cycle", fast), ("bound", bound), ("naive", naive)):
+            cases.append({"name": f"{label} nc={nc} nq={nq}", "contacts": nc, "joints": nq,
+                          **case})
         summary[str(nc)] = {
             "cycle_p50_us": fast["p50_us"],
             "cycle_p99_us": fast["p99_us"],
+            "bound_p50_us": bound["p50_us"],
             "naive_p50_us": naive["p50_us"],
             "speedup_p50": naive["p50_us"] / fast["p50_us"],
         }
@@ -55,7 +66,8 @@ def run(quick: bool) -> dict:
     notes = [
         f"3 contacts: cycle p50 {three['cycle_p50_us']:.1f} µs, p99 {three['cycle_p99_us']:.1f} µs "
         f"(target ≤ {TARGET_P50_US:.0f} / ≤ {TARGET_P99_US:.0f}); "
-        f"{three['speedup_p50']:.1f}× faster than naive",
+        f"{three['speedup_p50']:.1f}× faster than naive; bound (node) p50 "
+        f"{three['bound_p50_us']:.1f} µs",
     ]
     return {
         "cases": cases,

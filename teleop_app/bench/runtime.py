@@ -103,22 +103,26 @@ class _Timed:
 def lockstep_rtf(duration_s: float, record: bool, by_part: bool = False) -> dict[str, Any]:
     """Real-time factor of the lockstep runner on the default scenario.
 
-    ``by_part``: also the wall time spent in each node's ``step`` and in the recorder, the
-    rest being the runner and the in-memory bus (the timing adds well under 1 %).
+    ``record``: every message recorded as ``teleop run --lockstep`` does (the offloaded
+    writer process); ``real_time_factor_closed`` also counts the wait for the writer to
+    finish the file. ``by_part``: also the wall time spent in each node's ``step`` and in the
+    recorder's ``write``, the rest being the runner and the in-memory bus (the timing adds
+    well under 1 %).
     """
     from teleop_app.lockstep import run_lockstep
-    from teleop_app.recording import McapRecorder
+    from teleop_app.record_writer import OffloadedRecorder
     from teleop_app.scenario import load_scenario
     from teleop_app.system import build_nodes
 
     scenario = load_scenario(DEFAULT_SCENARIO, [f"scenario.duration_s={duration_s}"])
-    nodes = build_nodes(scenario)
     timers: dict[str, _Timed] = {}
-    if by_part:
-        for node in nodes:
-            node.step = timers[node.name] = _Timed(node.step)
     with tempfile.TemporaryDirectory() as tmp:
-        recorder = McapRecorder(Path(tmp) / "r.mcap") if record else None
+        # as in ``teleop run --lockstep``: the writer process starts while the nodes are built
+        recorder = OffloadedRecorder(Path(tmp) / "r.mcap") if record else None
+        nodes = build_nodes(scenario)
+        if by_part:
+            for node in nodes:
+                node.step = timers[node.name] = _Timed(node.step)
         on_message = recorder.write if recorder else None
         if by_part and on_message is not None:
             on_message = timers["recording"] = _Timed(on_message)
@@ -131,12 +135,16 @@ def lockstep_rtf(duration_s: float, record: bool, by_part: bool = False) -> dict
                 on_message=on_message,
             )
         finally:
+            t_close = time.perf_counter()
             if recorder is not None:
                 recorder.close()
+            close_s = time.perf_counter() - t_close
     out = {
         "real_time_factor": result.real_time_factor,
+        "real_time_factor_closed": result.duration_s / (result.wall_s + close_s),
         "sim_s": result.duration_s,
         "wall_s": result.wall_s,
+        "close_s": close_s,
         "published": result.published,
     }
     if by_part:
@@ -191,7 +199,9 @@ def run(quick: bool) -> dict[str, Any]:
     pe, e2e = rt["master_period_error"], rt["end_to_end"]
     notes = [
         f"lockstep real-time factor on {DEFAULT_SCENARIO.name}: {bare['real_time_factor']:.1f}x "
-        f"bare, {recorded['real_time_factor']:.1f}x recording (target >= 10x); wall time by "
+        f"bare, {recorded['real_time_factor']:.1f}x recording "
+        f"({recorded['real_time_factor_closed']:.1f}x until the file is closed; target >= 10x); "
+        "wall time by "
         "part: " + ", ".join(f"{name} {100 * s / sum(parts.values()):.0f} %"
                             for name, s in sorted(parts.items(), key=lambda kv: -kv[1])),
         f"realtime master loop: period error p50/p99/p99.9 = {pe['p50_us']:.0f}/"

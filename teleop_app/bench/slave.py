@@ -1,9 +1,10 @@
 """Bench section ``slave``: the slave node's hot paths and its real-time factor.
 
 - ``physics+impedance``: one 1 kHz period of :class:`slave_hand.hand.SlaveHand` (gravity from
-  Pinocchio, impedance law, ``mj_step`` of the 20-joint hand with the cube, sensor sample);
+  Pinocchio, the compiled impedance law, ``mj_step`` of the 20-joint hand with the cube);
 - ``mapping cycle``: one slave mapping cycle of the node (contacts from MuJoCo, Pinocchio
-  Jacobians, forward + backward map, feedback and telemetry messages);
+  Jacobians, the compiled forward + backward map, master increment, feedback and telemetry
+  messages);
 - real-time factor (simulated / wall time, and simulated / CPU time of this process, which is
   what one core gives when the machine is shared) of the whole node with the mapping at 200 Hz
   and at 1 kHz, driven by a slow ±2 mm, ±2 mm-opening master motion (target ≥ 10× at 200 Hz).

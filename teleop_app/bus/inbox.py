@@ -12,23 +12,24 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from teleop_app.faults import FAULT_STALE_MIN_S, Fault, stale_limit_s
+from teleop_app.faults import FAULT_STALE_MIN_S, Fault, stale_limit
 from teleop_app.impairment import IMPAIRED_STREAMS, NetworkConfig
 from teleop_app.messages import Message
 
 _EPS_S = 1e-6  # exactly 3 periods old is still fresh, whatever the float rounding
+_FAULT_MIN_S = FAULT_STALE_MIN_S + _EPS_S
 
 
 class _Stream:
     __slots__ = (
-        "key", "node", "network", "msg", "t_receipt", "first", "limit_s", "fault_s",
+        "key", "node", "terms", "msg", "t_receipt", "first", "limit_s", "fault_s",
         "duplicates", "reordered", "gaps", "stale_cycles",
     )
 
     def __init__(self, key: str, network: NetworkConfig | None) -> None:
         self.key = key
         self.node = key.split("/", 1)[0]
-        self.network = network
+        self.terms = stale_limit(network)
         self.msg: Message | None = None
         self.t_receipt = -math.inf
         self.first: tuple[int, float] | None = None  # (seq, stamp) of the first message
@@ -63,22 +64,25 @@ class Inbox:
         s = self._streams.get(key)
         if s is None:
             return
-        held = s.msg
-        if held is not None and msg.seq <= held.seq:
-            if msg.seq == held.seq:
-                s.duplicates += 1
-            else:
-                s.reordered += 1
-            return
-        if held is not None and msg.seq > held.seq + 1:
-            s.gaps += msg.seq - held.seq - 1
+        seq, held = msg.seq, s.msg
+        if held is not None:
+            last = held.seq
+            if seq <= last:
+                if seq == last:
+                    s.duplicates += 1
+                else:
+                    s.reordered += 1
+                return
+            if seq > last + 1:
+                s.gaps += seq - last - 1
         s.msg, s.t_receipt = msg, t
-        if s.first is None:
-            s.first = (msg.seq, msg.stamp)
-        elif msg.seq > s.first[0] and msg.stamp > s.first[1]:
-            period = (msg.stamp - s.first[1]) / (msg.seq - s.first[0])
-            s.limit_s = stale_limit_s(period, s.network) + _EPS_S
-            s.fault_s = max(s.limit_s, FAULT_STALE_MIN_S + _EPS_S)
+        first = s.first
+        if first is None:
+            s.first = (seq, msg.stamp)
+        elif seq > first[0] and msg.stamp > first[1]:
+            limit = s.terms.of((msg.stamp - first[1]) / (seq - first[0])) + _EPS_S
+            s.limit_s = limit
+            s.fault_s = limit if limit > _FAULT_MIN_S else _FAULT_MIN_S
         if self.latency_s is not None:
             self.latency_s.append(t - msg.stamp)
 
@@ -97,9 +101,11 @@ class Inbox:
         received, and that is not the publisher's fault.
         """
         inputs: dict[str, Message | None] = {}
-        t -= max(0.0, own_stall_s)
+        if own_stall_s > 0.0:
+            t -= own_stall_s
+        lost = self._lost
         for key, s in self._streams.items():
-            if s.node in self._lost:
+            if lost and s.node in lost:
                 inputs[key] = None
                 self._fault(s, "liveliness lost")
             elif s.msg is None:

@@ -1,0 +1,80 @@
+"""Compiled kernels: numba's ``njit`` with an on-disk cache keyed by the project's source.
+
+Every kernel of the project is declared ``@njit(cache=True)`` with the ``njit`` of this
+module. numba's own cache notices an edit only in the file that defines a kernel, not in the
+kernels it calls from other files (a stale cache would silently run old code), so the cache
+directory is named after a hash of every source file of the packages that hold kernels: any
+edit compiles everything again, once, into a new directory.
+
+The directory is ``$TELEOP_NUMBA_CACHE/<hash>`` if that variable is set, else
+``<venv>/var/teleop-numba/<hash>`` when the environment is writable, else
+``~/.cache/teleop-numba/<hash>``. Older hash directories beyond the newest ``KEEP`` are
+removed. ``NUMBA_DISABLE_JIT=1`` runs the kernels as plain Python (for debugging).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import numba
+from numba import njit
+
+__all__ = ["njit", "cache_dir", "cache_is_cold"]
+
+KERNEL_PACKAGES = ("mapping", "devices", "passivity", "slave_hand")
+KEEP = 4
+_log = logging.getLogger(__name__)
+
+
+def _source_hash(root: Path) -> str:
+    digest = hashlib.sha1()
+    for package in KERNEL_PACKAGES:
+        for path in sorted((root / package).glob("*.py")):
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _base_dir() -> Path:
+    env = os.environ.get("TELEOP_NUMBA_CACHE")
+    if env:
+        return Path(env)
+    prefix = Path(sys.prefix)
+    if sys.prefix != sys.base_prefix and os.access(prefix, os.W_OK):
+        return prefix / "var" / "teleop-numba"
+    return Path.home() / ".cache" / "teleop-numba"
+
+
+def _prune(base: Path, keep: Path) -> None:
+    """Remove all but the newest ``KEEP`` hash directories (best effort)."""
+    try:
+        others = sorted((p for p in base.iterdir() if p.is_dir() and p != keep),
+                        key=lambda p: p.stat().st_mtime, reverse=True)
+    except OSError:
+        return
+    for old in others[KEEP - 1:]:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def cache_dir() -> Path:
+    """The kernel cache directory of this source tree (created if missing)."""
+    base = _base_dir()
+    path = base / _source_hash(Path(__file__).resolve().parent.parent)
+    if not path.is_dir():
+        path.mkdir(parents=True, exist_ok=True)
+        _prune(base, path)
+        _log.info("numba kernel cache: %s (new: kernels compile on first use)", path)
+    return path
+
+
+def cache_is_cold() -> bool:
+    """True while no kernel of this source tree has been compiled into the cache yet."""
+    return not any(Path(numba.config.CACHE_DIR).rglob("*.nbi"))
+
+
+numba.config.CACHE_DIR = str(cache_dir())
