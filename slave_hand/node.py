@@ -58,58 +58,20 @@ def _limit(v: np.ndarray, norm_max: float) -> None:
 
 
 @njit(cache=True)
-def exp3(phi: np.ndarray) -> np.ndarray:
-    """Rodrigues: R = cos θ I + (sin θ / θ) [φ]× + ((1 − cos θ) / θ²) φ φᵀ, θ = ‖φ‖."""
-    t2 = phi @ phi
-    if t2 < 1e-8:  # Taylor series (error below θ⁴ / 120)
-        c, s_t, c_t2 = 1.0 - 0.5 * t2, 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
-    else:
-        t = math.sqrt(t2)
-        c, s_t, c_t2 = math.cos(t), math.sin(t) / t, (1.0 - math.cos(t)) / t2
-    x, y, z = phi[0], phi[1], phi[2]
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = c + c_t2 * x * x, c_t2 * x * y - s_t * z, c_t2 * x * z + s_t * y
-    R[1, 0], R[1, 1], R[1, 2] = c_t2 * x * y + s_t * z, c + c_t2 * y * y, c_t2 * y * z - s_t * x
-    R[2, 0], R[2, 1], R[2, 2] = c_t2 * x * z - s_t * y, c_t2 * y * z + s_t * x, c + c_t2 * z * z
-    return R
-
-
-@njit(cache=True)
-def log3(R: np.ndarray) -> np.ndarray:
-    """Rotation vector φ = θ n of R, θ ∈ [0, π]: from the skew part (sin θ n) up to 120°, from
-    the symmetric part ((1 − cos θ) n nᵀ) beyond, where the skew part vanishes."""
-    c = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
-    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = math.sqrt(v @ v)
-    theta = math.atan2(s, c)
-    if c > -0.5:
-        return v * (theta / s) if s > 0.0 else v
-    B = 0.5 * (R + R.T)
-    i = np.argmax(np.array([B[0, 0], B[1, 1], B[2, 2]]))
-    n = B[:, i].copy()
-    n[i] -= c
-    n /= math.sqrt(n[i] * (1.0 - c))
-    if n @ v < 0.0:
-        n = -n
-    return theta * n
-
-
-@njit(cache=True)
 def master_increment_kernel(
-    R_Ns_Nm: np.ndarray, o_m: np.ndarray, rotvec_m: np.ndarray, d_m: float,
+    R_Ns_Nm: np.ndarray, o_m: np.ndarray, R_m: np.ndarray, dphi_m: np.ndarray, d_m: float,
     previous_o: np.ndarray, previous_R: np.ndarray, previous_d: np.ndarray,
     motion_scale: float, max_step: float, max_angle: float, first: bool, du: np.ndarray,
 ) -> float:
-    """Δu_m = [s R Δo_m; R Δφ_m] in {N_s} (Δφ_m = log(R_m R_m,prevᵀ)) into ``du`` with
-    |Δo| ≤ max_step, |Δφ| ≤ max_angle, and Δd_m clipped to ±max_step (returned; R = R_Ns_Nm,
-    s = motion_scale), since the previous command, which is replaced by this one (``first``:
-    none, zero increment)."""
-    R_m = exp3(rotvec_m)
+    """Δu_m = [s R Δo_m; R Δφ_m] in {N_s} into ``du`` with |Δo| ≤ max_step, |Δφ| ≤ max_angle,
+    and Δd_m clipped to ±max_step (returned; R = R_Ns_Nm, s = motion_scale), since the
+    previous command, which is replaced by this one (R_m = exp(φ_m) and
+    Δφ_m = log(R_m R_m,prevᵀ) from Pinocchio; ``first``: none, zero increment)."""
     du[:] = 0.0
     dd = 0.0
     if not first:
         du[:3] = motion_scale * (R_Ns_Nm @ (o_m - previous_o))
-        du[3:] = R_Ns_Nm @ log3(R_m @ previous_R.T)
+        du[3:] = R_Ns_Nm @ dphi_m
         _limit(du[:3], max_step)
         _limit(du[3:], max_angle)
         dd = min(max(d_m - previous_d[0], -max_step), max_step)
@@ -210,9 +172,10 @@ class SlaveNode:
         tau = np.zeros(self.cols.size)  # a sensor reading would advance the noise sequence
         self.mapping.cycle(points, J, self._normals, self._zero_du, 0.0, tau, self.s_f)
         for first in (True, False):  # on scratch state
-            master_increment_kernel(self.R_Ns_Nm, np.zeros(3), np.zeros(3), 1.0, np.zeros(3),
-                                    np.eye(3), np.zeros(1), self._motion_scale, self._max_step,
-                                    self._max_angle, first, np.zeros(6))
+            master_increment_kernel(self.R_Ns_Nm, np.zeros(3), pin.exp3(np.zeros(3)),
+                                    np.zeros(3), 1.0, np.zeros(3), np.eye(3), np.zeros(1),
+                                    self._motion_scale, self._max_step, self._max_angle, first,
+                                    np.zeros(6))
 
     @property
     def contacts(self) -> dict[str, FingerContact]:
@@ -309,8 +272,10 @@ class SlaveNode:
                              "must be 3-vectors")
         first = not self._has_previous
         du = self._du
+        R_m = pin.exp3(rotvec_m)
+        dphi_m = self._zero_du[3:] if first else pin.log3(R_m @ self._previous_R.T)
         dd = master_increment_kernel(
-            self.R_Ns_Nm, o_m, rotvec_m, d_m, self._previous_o, self._previous_R,
+            self.R_Ns_Nm, o_m, R_m, dphi_m, d_m, self._previous_o, self._previous_R,
             self._previous_d, self._motion_scale, self._max_step, self._max_angle, first, du)
         if first:
             self._has_previous = True

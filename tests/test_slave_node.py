@@ -309,26 +309,6 @@ def test_rotation_command_turns_the_object():
     assert np.abs(turned[:2]).max() < 0.03
 
 
-def test_master_rotation_exp_and_log_match_pinocchio():
-    """The compiled exp3/log3 of the master increment agree with Pinocchio, up to θ = π."""
-    import pinocchio as pin
-
-    from slave_hand.node import exp3, log3
-
-    rng = np.random.default_rng(0)
-    for angle in (0.0, 1e-9, 1e-5, 1e-3, 0.1, 1.0, 2.0, 2.5, 3.0, np.pi - 1e-6, np.pi):
-        for _ in range(20):
-            phi = rng.normal(size=3)
-            phi *= angle / np.linalg.norm(phi)
-            R = pin.exp3(phi)
-            np.testing.assert_allclose(exp3(phi), R, atol=1e-15)
-            back = log3(R)
-            if angle < np.pi - 1e-3:
-                np.testing.assert_allclose(back, pin.log3(R), atol=1e-13)
-            # near π the sign of the axis is ill-determined: compare the rotations
-            np.testing.assert_allclose(pin.exp3(back), R, atol=1e-12)
-
-
 def test_mapping_at_1_khz_holds_and_moves():
     node = SlaveNode(SlaveConfig(mapping_rate_hz=1000.0, internal_forces=False))
     rec = drive(node, 0.6, ramp([0.0, 0.0, 0.01], 0.0, 0.3))
