@@ -256,17 +256,3 @@ def damped_pinv_kernel(
         elif s[i] > 1e-15 * s[0]:
             gain[i] = 1.0 / s[i]
     return (Vt[:k].T * gain) @ np.ascontiguousarray(U[:, :k].T)
-
-
-def damped_pinv_from_svd(
-    U: np.ndarray, s: np.ndarray, Vt: np.ndarray, damping: Damping
-) -> np.ndarray:
-    """A# = V diag(σ / (σ² + μ²)) Uᵀ, μ from ``damping`` (never divides by zero if μ_max > 0).
-
-    With μ = 0 singular values below 1e-15 · σ_max are dropped (plain pseudo-inverse).
-    """
-    return damped_pinv_kernel(
-        np.ascontiguousarray(U, dtype=float), np.ascontiguousarray(s, dtype=float),
-        np.ascontiguousarray(Vt, dtype=float), float(damping.sigma_threshold),
-        float(damping.mu_max),
-    )

@@ -304,18 +304,6 @@ def decompose(
     return SlaveDecomposition(J, G, K, K_inv, J_svd, Svd(*svd_kernel(G, rtol)), J_sharp)
 
 
-def rigid_body_motion(
-    dec: SlaveDecomposition, du: np.ndarray, rtol: float = DEFAULT_RTOL
-) -> np.ndarray:
-    """Π_uc Δu, Π_uc the orthogonal projector onto R(Γ_uc), so J Γ_qc Γ_uc# = Gᵀ Π_uc (eq. 9).
-
-    R(Γ_uc) = {Δu : Gᵀ Δu ∈ R(J)} = N(U_⊥ᵀ Gᵀ), U_⊥ a basis of N(Jᵀ); Π_uc = I when J has
-    full row rank.
-    """
-    du = _shaped("du", du, dec.G.shape[0])
-    return rigid_body_motion_kernel(dec.G, dec.J_svd.U, dec.J_svd.rank, du, float(rtol))
-
-
 def _stiffness(dec: SlaveDecomposition, nl: int) -> np.ndarray:
     """K of the decomposition; only the rank-deficient squeeze direction needs it."""
     if dec.K is not None:
