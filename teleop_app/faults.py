@@ -19,10 +19,11 @@ configuration, works across machines).
 A stale input is passed to the node as ``None`` at once (the master station fades its
 forces within 20 ms, the slave holds its last reference). It becomes a *fault of the run*
 (exit 3, naming the publishing node) when it stays stale beyond
-``max(limit, FAULT_STALE_MIN_S)``: on this 2-core machine a 1 kHz stream shows receipt
-gaps of 3–8 ms under load (scheduling and Zenoh delivery jitter) that the nodes ride
-through safely, while a node that hangs or freezes is stopped 50 ms later. A lost
-liveliness token is a fault at once.
+``max(limit, FAULT_STALE_MIN_S)``: on a 2-core machine a 1 kHz stream shows receipt
+gaps of 3–8 ms under load (scheduling and Zenoh delivery jitter), and on a fresh CI host
+a stream of a healthy run once went silent for 100 ms; the nodes ride through such gaps
+safely (fade and hold at 3 periods) and the run goes on, while a node that hangs or
+freezes is stopped 250 ms later. A lost liveliness token is a fault at once.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from typing import NamedTuple
 from teleop_app.impairment import REORDER_HOLD_S, NetworkConfig
 
 STALE_PERIODS = 3.0
-FAULT_STALE_MIN_S = 0.05
+FAULT_STALE_MIN_S = 0.25
 LOSS_RUN_PROBABILITY = 1e-9
 
 

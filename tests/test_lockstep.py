@@ -134,8 +134,8 @@ def test_a_publisher_that_stops_is_stale_after_three_periods_and_faults():
     result, log, (device, master, _) = _run(device_stop=0.5, duration=2.0)
     assert result.fault is not None and result.fault.node == "thumb"
     assert result.fault.key == "thumb/state" and "stale" in result.fault.reason
-    # None after 3 periods (0.503), a fault of the run after 50 ms, the end FAULT_TAIL_S later
-    assert result.duration_s == pytest.approx(0.551 + 0.2)
+    # None after 3 periods (0.503), a fault of the run after 250 ms, the end FAULT_TAIL_S later
+    assert result.duration_s == pytest.approx(0.751 + 0.2)
     assert result.counters["master"]["thumb/state"]["stale_cycles"] > 200
     last_state = max(t for k, _, t in log if k == "thumb/state")
     forces = [(t, decode(m).f_Nm[0]) for k, m, t in log if k == "master/force_thumb"]

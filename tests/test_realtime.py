@@ -37,6 +37,17 @@ def _session_processes(session):
     return found
 
 
+def _diagnosis(result, tmp_path):
+    """What a failed run left: its message, each loop's worst period and the logs' tails."""
+    lines = [result.message]
+    for node, st in sorted(result.loop_stats.items()):
+        lines.append(f"{node}: max period error {st.period_err_max_ms:.1f} ms, "
+                     f"overruns {st.overruns}, stale inputs {st.stale_inputs}")
+    for log in sorted((tmp_path / "logs").glob("*.log")):
+        lines += [f"--- {log.name}", *log.read_text(errors="replace").splitlines()[-8:]]
+    return "\n".join(lines)
+
+
 def _streams(recording):
     out = {}
     for key, msg, _ in read_recording(recording):
@@ -77,7 +88,7 @@ def test_a_short_run_is_real_processes_over_zenoh_and_leaves_none_behind(tmp_pat
 
     result = run_realtime(SCENARIO, ["scenario.duration_s=2", *SETTINGS], tmp_path,
                           on_started=on_started)
-    assert result.exit_code == 0, (result.message, (tmp_path / "logs").iterdir())
+    assert result.exit_code == 0, _diagnosis(result, tmp_path)
     assert set(seen) == {"recorder", "thumb", "index", "master", "slave"}
     for role, (rc, argv) in seen.items():
         assert rc is None  # alive when the clock started
