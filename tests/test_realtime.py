@@ -5,6 +5,7 @@ Each run is a few seconds of the shipped ``hold`` scenario; the master and devic
 2-core machine. No speed is asserted here (that is ``teleop bench``).
 """
 
+import contextlib
 import os
 import signal
 import threading
@@ -102,7 +103,11 @@ def test_a_short_run_is_real_processes_over_zenoh_and_leaves_none_behind(tmp_pat
     # the master received the devices' and the slave's messages across Zenoh
     stats = result.loop_stats
     assert set(stats) == {"thumb", "index", "master", "slave"}
-    assert stats["master"].latency_p50_ms > 0 and stats["master"].cycles == 1000
+    master = stats["master"]
+    # 2 s at 500 Hz: every cycle of the schedule ran, or was skipped behind a stall > 50 ms
+    # (RateLoop counts a skipped cycle as an overrun)
+    assert master.cycles <= 1000 <= master.cycles + master.overruns
+    assert master.latency_p50_ms > 0
     assert stats["thumb"].e2e_latency_p50_ms > 0  # thumb sample -> slave -> thumb force
     assert not stats["master"].faults
     # the recorder logs each message at its own receipt time: after the sender's stamp,
@@ -151,3 +156,44 @@ def test_an_invalid_scenario_starts_no_process(tmp_path, bad):
     with pytest.raises(InputError, match="network.loss"):
         run_realtime(SCENARIO, [bad], tmp_path)
     assert not (tmp_path / "logs").exists()
+
+
+@pytest.mark.parametrize("freeze_s, fault", [(0.1, False), (0.6, True)])
+def test_a_frozen_master_is_ridden_through_briefly_and_a_fault_when_longer(tmp_path, freeze_s,
+                                                                           fault):
+    """SIGSTOP the master station: its forces go stale at the devices at once; a 0.1 s
+    freeze is ridden through (exit 0), a 0.6 s one is a fault of the run naming it (the
+    floor is faults.FAULT_STALE_MIN_S = 0.25 s; its token stays, so staleness decides)."""
+    def on_started(procs):
+        pid = procs["master"].pid
+
+        def thaw():
+            with contextlib.suppress(ProcessLookupError):  # the launcher may have ended it
+                os.kill(pid, signal.SIGCONT)
+
+        def freeze():
+            os.kill(pid, signal.SIGSTOP)
+            threading.Timer(freeze_s, thaw).start()
+
+        threading.Timer(1.0, freeze).start()
+
+    result = run_realtime(SCENARIO, ["scenario.duration_s=3", *SETTINGS], tmp_path,
+                          on_started=on_started)
+    assert _session_processes(result.session) == []
+    if fault:
+        assert result.exit_code == 3, _diagnosis(result, tmp_path)
+        assert result.fault.node == "master" and "stale" in result.fault.reason
+    else:
+        assert result.exit_code == 0, _diagnosis(result, tmp_path)
+        assert result.loop_stats["thumb"].stale_inputs > 0  # the devices saw it go stale
+    streams = _streams(result.recording)  # readable either way
+    stamps = np.array([m.stamp for m in streams["master/force_thumb"]])
+    gaps = np.flatnonzero(np.diff(stamps) > 0.05)
+    frozen_from = stamps[gaps[0]] if gaps.size else stamps[-1]  # a fault ends the run
+    assert frozen_from > 0.5
+    # the thumb device had no command: its watchdog (50 ms) zeroed the force on the finger
+    f_thumb = [(m.stamp, np.linalg.norm(m.f_Nm)) for m in streams["thumb/state"]]
+    held = [f for t, f in f_thumb
+            if frozen_from + 0.06 < t < frozen_from + min(freeze_s, 0.25) - 0.01]
+    assert held and max(held) == 0.0
+    assert max(f for t, f in f_thumb if frozen_from - 0.2 < t < frozen_from) > 0.5
