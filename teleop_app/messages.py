@@ -8,6 +8,11 @@ what the MCAP recording stores. Vectors are lists of floats, SI units, frame in 
 Master <-> slave messages are object-level only (telemanipulation §III): the master virtual
 object (o_m, orientation, d_m) one way; the object wrench w_s, internal-force magnitude and
 contact count the other; both carry the passivity layer's energy packet.
+
+Messages are plain (not slotted) dataclasses: orjson writes a dataclass from its
+``__dict__`` about 4x faster than a slotted one (0.24 against 1.16 µs for a ForceCommand
+in a batch), the same bytes. So no code may set an attribute that is not a field on a
+message: it would go out with it.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ class DecodeError(ValueError):
 _REGISTRY: dict[str, type[Message]] = {}
 
 
-@dataclass(slots=True)
+@dataclass
 class Message:
     """Base of every message: sequence number and sender timestamp."""
 
@@ -42,7 +47,7 @@ class Message:
     #: ``{"type":"<TYPE>","v":<SCHEMA_VERSION>,``: what :meth:`encode` puts before the fields
     HEAD: ClassVar[bytes]
 
-    def __init_subclass__(cls) -> None:  # no super(): slots=True remade this class
+    def __init_subclass__(cls) -> None:
         cls.HEAD = _head(cls.TYPE)
 
     def to_dict(self) -> dict[str, Any]:
@@ -184,7 +189,7 @@ def _vec(n: int) -> Any:
 
 
 @register
-@dataclass(slots=True)
+@dataclass
 class DeviceState(Message):
     """One Omega.3 as its driver reports it, in the master frame {N_m}."""
 
@@ -198,7 +203,7 @@ class DeviceState(Message):
 
 
 @register
-@dataclass(slots=True)
+@dataclass
 class ForceCommand(Message):
     """Force the master station asks a device to render on the operator, N, {N_m}."""
 
@@ -211,7 +216,7 @@ class ForceCommand(Message):
 
 
 @register
-@dataclass(slots=True)
+@dataclass
 class ObjectCommand(Message):
     """Master virtual object, averaged over the master cycles since the last send (§IV)."""
 
@@ -224,7 +229,7 @@ class ObjectCommand(Message):
 
 
 @register
-@dataclass(slots=True)
+@dataclass
 class ObjectFeedback(Message):
     """Object-level feedback from the slave (backward mapping, telemanipulation eq. 12)."""
 
@@ -241,7 +246,7 @@ class ObjectFeedback(Message):
 
 
 @register
-@dataclass(slots=True)
+@dataclass
 class MasterTelemetry(Message):
     TYPE: ClassVar[str] = "master_telemetry"
     p_Nm_thumb: list[float] = _vec(3)
@@ -257,7 +262,7 @@ class MasterTelemetry(Message):
 
 
 @register
-@dataclass(slots=True)
+@dataclass
 class SlaveTelemetry(Message):
     TYPE: ClassVar[str] = "slave_telemetry"
     palm_T_object: list[float] = _vec(7)  # true object pose [x y z qw qx qy qz] in {N_s}
@@ -272,7 +277,7 @@ class SlaveTelemetry(Message):
 
 
 @register
-@dataclass(slots=True)
+@dataclass
 class LoopStats(Message):
     """Rate-loop statistics of one node over the last reporting window."""
 

@@ -188,12 +188,15 @@ def test_a_frozen_master_is_ridden_through_briefly_and_a_fault_when_longer(tmp_p
         assert result.loop_stats["thumb"].stale_inputs > 0  # the devices saw it go stale
     streams = _streams(result.recording)  # readable either way
     stamps = np.array([m.stamp for m in streams["master/force_thumb"]])
-    gaps = np.flatnonzero(np.diff(stamps) > 0.05)
-    frozen_from = stamps[gaps[0]] if gaps.size else stamps[-1]  # a fault ends the run
-    assert frozen_from > 0.5
+    gap = int(np.argmax(np.diff(stamps)))
+    frozen_from = stamps[gap]
+    if stamps[gap + 1] - frozen_from < 0.8 * freeze_s:  # no gap that long: the fault ended it
+        frozen_from = stamps[-1]
+    seen = f"master silent from {frozen_from:.3f} s; {_diagnosis(result, tmp_path)}"
+    assert frozen_from > 0.5, seen
     # the thumb device had no command: its watchdog (50 ms) zeroed the force on the finger
-    f_thumb = [(m.stamp, np.linalg.norm(m.f_Nm)) for m in streams["thumb/state"]]
-    held = [f for t, f in f_thumb
+    f_thumb = [(m.stamp, float(np.linalg.norm(m.f_Nm))) for m in streams["thumb/state"]]
+    held = [(t, f) for t, f in f_thumb
             if frozen_from + 0.06 < t < frozen_from + min(freeze_s, 0.25) - 0.01]
-    assert held and max(held) == 0.0
-    assert max(f for t, f in f_thumb if frozen_from - 0.2 < t < frozen_from) > 0.5
+    assert held and max(f for _, f in held) == 0.0, (held, seen)
+    assert max(f for t, f in f_thumb if frozen_from - 0.2 < t < frozen_from) > 0.5, seen
