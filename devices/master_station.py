@@ -14,7 +14,8 @@ Name "master", rate f_m; subscribes ``thumb/state``, ``index/state`` (DeviceStat
 4. hands the forces to the passivity layer (:meth:`MasterStation._passivity`, the one place
    where forces leave the transparency layer and where energy packets are exchanged),
 5. fades the result: to zero within ``fade_out_s`` when an input is missing or a device is
-   not ready, back in over ``ramp_in_s`` (also at start-up, so there is no force jump),
+   not ready (in time: cycles a stalled loop skipped count), back in over ``ramp_in_s`` (one
+   cycle's share per cycle, also at start-up, so there is no force jump),
 
 and publishes ``force_thumb``/``force_index`` (ForceCommand) every cycle, ``object_cmd``
 (ObjectCommand, the mean since the last send) every ⌊f_m / f_s⌋ cycles and ``telemetry``
@@ -161,6 +162,7 @@ class MasterStation:
         self._max_force_n = float(cfg.max_force_n)
         self._cycle = 0
         self._fade = 0.0
+        self._t_last: float | None = None  # time of the previous cycle (for the fade-out)
         self._forces = np.zeros((2, 3))  # last forces out of the layers, unfaded (thumb, index)
         self._fb_key: tuple[int, float] | None = None
         self.dropped_feedback = 0  # feedbacks ignored because they were not finite
@@ -203,7 +205,7 @@ class MasterStation:
         healthy = (devices_ok and isinstance(fb, ObjectFeedback)
                    and thumb.status == "ok" and index.status == "ok"
                    and thumb.force_enabled and index.force_enabled)
-        self._update_fade(healthy)
+        self._update_fade(healthy, t)
         f = self._fade
         f_thumb, f_index = (f * self._forces).tolist()
         out: dict[str, Message] = {
@@ -289,12 +291,19 @@ class MasterStation:
         limit_forces(out.f_Nm, self._max_force_n, f_Nm)
         return f_Nm
 
-    def _update_fade(self, healthy: bool) -> None:
-        """Ramp toward 1 over ramp_in_s when healthy, toward 0 within fade_out_s otherwise."""
+    def _update_fade(self, healthy: bool, t: float) -> None:
+        """Ramp toward 1 over ramp_in_s when healthy, toward 0 within fade_out_s otherwise.
+
+        The ramp in climbs one cycle's share per cycle, whatever the time since the last one
+        (no jump after a stall); the fade out counts the time elapsed, so cycles a stalled
+        loop skipped still count and the forces are zero ``fade_out_s`` after the fault.
+        """
+        elapsed = self._dt if self._t_last is None else max(self._dt, t - self._t_last)
+        self._t_last = t
         if healthy:
             self._fade = min(1.0, self._fade + self._dt / self.cfg.ramp_in_s)
         else:
-            self._fade = max(0.0, self._fade - self._dt / self.cfg.fade_out_s)
+            self._fade = max(0.0, self._fade - elapsed / self.cfg.fade_out_s)
 
     def _update_trip_latch(self, name: str, s: DeviceState) -> None:
         """Latch a velocity trip; release it once the device is disabled and slow."""

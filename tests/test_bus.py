@@ -27,7 +27,7 @@ def zenoh_pair():
     hub = f"tcp/127.0.0.1:{free_loopback_port()}"
     a = ZenohBus("bustest", ZenohConfig(listen=(hub,)))
     b = ZenohBus("bustest", ZenohConfig(connect=(hub,)),
-                 network=NetworkConfig(delay_ms=50.0), seed=1)
+                 network=NetworkConfig(delay_ms=200.0), seed=1)
     yield a, b
     b.close()
     a.close()
@@ -57,7 +57,8 @@ def test_zenoh_messages_cross_and_the_impaired_stream_is_delayed(zenoh_pair):
     assert _wait_for(lambda: len(got) == 2, b)
     (k1, s1, t1), (k2, s2, t2) = got
     assert (k1, s1) == ("thumb/state", 7) and (k2, s2) == ("master/object_cmd", 3)
-    assert t1 - t_sent < 0.05 <= t2 - t_sent  # 50 ms one-way delay on the impaired stream
+    # 200 ms one-way delay on the impaired stream only (wide: a shared host may stall tens of ms)
+    assert t1 - t_sent < 0.2 <= t2 - t_sent
     assert b.origin_of("thumb/state", 7) == 0.5
 
 

@@ -189,3 +189,47 @@ def test_the_real_nodes_never_change_a_message_after_publishing_it():
     assert len({k for k, _, _ in log}) == 8
     changed = [(k, m.seq) for k, m, data in log if m.encode() != data]
     assert changed == []
+
+
+class Silenced:
+    """A real node whose process dies at ``t_stop``: from then on it publishes nothing."""
+
+    def __init__(self, node, t_stop):
+        self.node, self.t_stop = node, t_stop
+        self.name, self.rate_hz, self.subscriptions = node.name, node.rate_hz, node.subscriptions
+
+    def step(self, t, inputs):
+        return {} if t >= self.t_stop else self.node.step(t, inputs)
+
+
+def test_the_real_master_fades_to_zero_when_the_real_slave_falls_silent():
+    """The fault timing of issue §3, exactly: the slave's feedback is None at the first master
+    cycle more than 3 slave periods after it last arrived, the rendered forces are exactly
+    zero 20 ms (fade_out_s) later, and the run faults naming the slave 250 ms after it."""
+    from pathlib import Path
+
+    from teleop_app.faults import FAULT_STALE_MIN_S, FAULT_TAIL_S
+    from teleop_app.scenario import load_scenario
+    from teleop_app.system import build_nodes
+
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "hold.toml"
+    scenario = load_scenario(path, ["scenario.duration_s=2"])
+    nodes = [Silenced(n, 1.0) if n.name == "slave" else n for n in build_nodes(scenario)]
+    log = []
+    result = run_lockstep(nodes, 2.0, scenario.network, 1,
+                          on_message=lambda k, m, t: log.append((k, m)))
+    t_last = max(m.stamp for k, m in log if k == "slave/object_feedback")
+    t_receipt = t_last + 1e-3  # the memory bus delivers on the next master tick
+    assert 0.994 <= t_last < 1.0
+    telemetry = [m for k, m in log if k == "master/telemetry" and m.stamp > t_last]
+    t_seen = next(m.stamp for m in telemetry if not m.feedback_fresh)
+    assert t_seen == pytest.approx(t_receipt + 0.016)  # first cycle with age > 15 ms
+    assert all(m.feedback_fresh for m in telemetry if m.stamp < t_seen)
+    forces = [(m.stamp, math.hypot(*m.f_Nm)) for k, m in log if k == "master/force_thumb"]
+    assert min(f for t, f in forces if 0.9 < t < t_seen) > 0.1  # a force to fade
+    assert all(f > 0.0 for t, f in forces if t_seen <= t < t_seen + 0.019)  # a ramp, no step
+    assert all(f == 0.0 for t, f in forces if t >= t_seen + 0.019)  # the 20th faded cycle
+    assert result.fault.node == "slave" and result.fault.key == "slave/object_feedback"
+    assert "stale" in result.fault.reason
+    t_fault = t_receipt + FAULT_STALE_MIN_S + 1e-3
+    assert result.duration_s == pytest.approx(t_fault + FAULT_TAIL_S)

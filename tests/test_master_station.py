@@ -139,7 +139,7 @@ def test_missing_input_fades_forces_to_zero_within_20_ms(missing):
     inputs = {**states(), "slave/object_feedback": feedback(0), missing: None}
     fs = []
     for k in range(25):
-        out = st.step(1.0 + k * 1e-3, inputs)
+        out = st.step(0.6 + k * 1e-3, inputs)  # warm ended at 0.599
         fs.append(np.array(out["force_thumb"].f_Nm))
     mags = [np.linalg.norm(f) for f in fs]
     assert np.all(np.diff([np.linalg.norm(f0), *mags]) <= 1e-12)  # monotone, a ramp
@@ -147,6 +147,21 @@ def test_missing_input_fades_forces_to_zero_within_20_ms(missing):
     assert mags[round(cfg.fade_out_s * 1e3) - 1] == pytest.approx(0.0, abs=1e-12)
     assert out["telemetry"].fade == 0.0 and not (missing == "slave/object_feedback"
                                                   and out["telemetry"].feedback_fresh)
+
+
+def test_the_fade_out_counts_cycles_a_stalled_loop_skipped_and_the_ramp_in_does_not():
+    """A realtime loop behind a stall skips cycles (RateLoop): the next cycle's t jumps."""
+    cfg = MasterConfig()
+    st = MasterStation(cfg)
+    warm(st)
+    lost = {**states(), "slave/object_feedback": None}
+    assert st.step(0.600, lost)["telemetry"].fade == pytest.approx(1.0 - 1e-3 / cfg.fade_out_s)
+    # the loop stalled 15 ms: 14 cycles skipped, 16 ms of the fade gone at once
+    assert st.step(0.615, lost)["telemetry"].fade == pytest.approx(1.0 - 16e-3 / cfg.fade_out_s)
+    out = st.step(0.619, lost)  # 20 ms after the input went missing: zero
+    assert out["telemetry"].fade == 0.0 and np.linalg.norm(out["force_thumb"].f_Nm) == 0.0
+    back = {**states(), "slave/object_feedback": feedback(1)}
+    assert st.step(0.700, back)["telemetry"].fade == pytest.approx(1e-3 / cfg.ramp_in_s)
 
 
 def test_velocity_trip_disables_until_slow_then_reenables():
