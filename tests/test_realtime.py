@@ -27,7 +27,7 @@ MASTER_PERIOD_S, SLAVE_PERIOD_S = 1 / 500, 1 / 200
 HOST_SLACK_S = 0.050
 """What a shared 2-core host may add to a timing here (delivery, scheduling; a loop's period
 error reached 130 ms in one local full-suite run). Measured: a killed slave is seen 17-20 ms
-after its last message (the 3-period staleness; liveliness then follows 27-72 ms after the
+after its last message (the 3-period staleness; liveliness then follows 15-72 ms after the
 kill, under the whole system's load). Without either mechanism it would not be seen at all."""
 
 
