@@ -5,12 +5,18 @@ holds its reference): the real device/master/slave nodes run through the same ru
 """
 
 import math
+from pathlib import Path
 
 import pytest
 
+from teleop_app.faults import FAULT_STALE_MIN_S, FAULT_TAIL_S
 from teleop_app.impairment import NetworkConfig
 from teleop_app.lockstep import base_rate_hz, run_lockstep
 from teleop_app.messages import DeviceState, ForceCommand, ObjectCommand, ObjectFeedback, decode
+from teleop_app.scenario import load_scenario
+from teleop_app.system import build_nodes
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 
 class Device:
@@ -152,12 +158,7 @@ def test_stop_callable_ends_the_run_early():
 
 def test_the_real_nodes_are_bit_for_bit_reproducible_and_the_seed_drives_the_channel():
     """The shipped delay/loss scenario with the real device, master and slave nodes."""
-    from pathlib import Path
-
-    from teleop_app.scenario import load_scenario
-    from teleop_app.system import build_nodes
-
-    path = Path(__file__).resolve().parents[1] / "scenarios" / "delay_loss.toml"
+    path = SCENARIOS / "delay_loss.toml"
 
     def run(seed):
         scenario = load_scenario(path, ["scenario.duration_s=0.5", f"scenario.seed={seed}",
@@ -176,12 +177,7 @@ def test_the_real_nodes_are_bit_for_bit_reproducible_and_the_seed_drives_the_cha
 def test_the_real_nodes_never_change_a_message_after_publishing_it():
     """docs/contracts.md: subscribers and the recorder share the published objects, so a
     message encoded when published must encode the same at the end of the run."""
-    from pathlib import Path
-
-    from teleop_app.scenario import load_scenario
-    from teleop_app.system import build_nodes
-
-    scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "squeeze.toml",
+    scenario = load_scenario(SCENARIOS / "squeeze.toml",
                              ["scenario.duration_s=0.3"])
     log = []
     run_lockstep(build_nodes(scenario), 0.3, scenario.network, 1,
@@ -206,14 +202,7 @@ def test_the_real_master_fades_to_zero_when_the_real_slave_falls_silent():
     """The fault timing of issue §3, exactly: the slave's feedback is None at the first master
     cycle more than 3 slave periods after it last arrived, the rendered forces are exactly
     zero 20 ms (fade_out_s) later, and the run faults naming the slave 250 ms after it."""
-    from pathlib import Path
-
-    from teleop_app.faults import FAULT_STALE_MIN_S, FAULT_TAIL_S
-    from teleop_app.scenario import load_scenario
-    from teleop_app.system import build_nodes
-
-    path = Path(__file__).resolve().parents[1] / "scenarios" / "hold.toml"
-    scenario = load_scenario(path, ["scenario.duration_s=2"])
+    scenario = load_scenario(SCENARIOS / "hold.toml", ["scenario.duration_s=2"])
     nodes = [Silenced(n, 1.0) if n.name == "slave" else n for n in build_nodes(scenario)]
     log = []
     result = run_lockstep(nodes, 2.0, scenario.network, 1,

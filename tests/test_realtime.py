@@ -22,8 +22,9 @@ from teleop_app.rate_loop import Histogram, LoopStatsAccumulator, RateLoop
 from teleop_app.recording import read_recording
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "hold.toml"
-SETTINGS = ["master.rate_hz=500"]
-MASTER_PERIOD_S, SLAVE_PERIOD_S = 1 / 500, 1 / 200
+MASTER_RATE_HZ, SLAVE_RATE_HZ = 500, 200  # master and devices: set below; slave: hold.toml
+SETTINGS = [f"master.rate_hz={MASTER_RATE_HZ}"]
+MASTER_PERIOD_S, SLAVE_PERIOD_S = 1 / MASTER_RATE_HZ, 1 / SLAVE_RATE_HZ
 HOST_SLACK_S = 0.050
 """What a shared 2-core host may add to a timing here (delivery, scheduling; a loop's period
 error reached 130 ms in one local full-suite run). Measured: a killed slave is seen 17-20 ms
