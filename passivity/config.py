@@ -74,6 +74,8 @@ class PassivityConfig:
         "... and lends its W above this to a remote that asks"))
     tdpa_lend_max_j: float = param(2e-4, unit="J", range=_NON_NEGATIVE,
                                    help="cap of one loan (one message)")
+    tdpa_loan_share: float = param(0.5, range=_FRACTION, open="lo", help=(
+        "share η of a loan the borrower receives (the rest the layer dissipates)"))
     tdpa_harvest_ns_per_m: float = param(10.0, unit="N·s/m", range=_NON_NEGATIVE,
                                          help="cap b_max of the master's harvesting damping")
     tdpa_harvest_rise_s: float = param(0.1, unit="s", range=_NON_NEGATIVE, help=(

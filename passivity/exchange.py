@@ -28,6 +28,7 @@ from passivity.tank import EnergyTank, tank_send
 from passivity.tdpa import (
     TwoPortObserver,
     given_j,
+    loan_loss_j,
     need_j,
     observer_j,
     observer_lend,
@@ -102,17 +103,19 @@ class TdpaExchange(_Exchange):
     def _init_exchange(self, keep_j: float, lend_j: float) -> None:
         """(keep_j and lend_j are the tanks mode's.)"""
         self.observer = TwoPortObserver(self.config.tdpa_initial_j,
-                                        self.LAYOUT.view(self.state, "observer"))
+                                        self.LAYOUT.view(self.state, "observer"),
+                                        self.config.tdpa_loan_share)
 
     def _credit(self, packet: EnergyPacket | None) -> float:
-        """The observer takes G_remote = (E_in + L)_remote and its request total Q; the
+        """The observer takes G_remote = (E_in + η L)_remote and its request total Q; the
         kernel is credited nothing."""
         if packet is not None:
             self.observer.receive(packet.energy_j, packet.total_j, packet.seq)
         return 0.0
 
     def energy_out_j(self) -> float:
-        """G = E_in + L after lending min(need, W - W_lend, cap) (tdpa.observer_lend), J."""
+        """G = E_in + η L after lending min(need / η, W - W_lend, cap) (tdpa.observer_lend),
+        J."""
         return self.observer.lend(self.config.tdpa_lend_j, self.config.tdpa_lend_max_j)
 
     def energy_total_j(self) -> float:
@@ -124,7 +127,7 @@ class TdpaExchange(_Exchange):
         o = self.observer
         return {"observer_j": o.observer_j, "e_in_j": o.flow.in_j, "e_out_j": o.flow.out_j,
                 "e_pc_j": o.pc_j, "remote_in_j": o.remote_in_j, "lent_j": o.lent_j,
-                "need_j": o.need_j}
+                "loan_loss_j": o.loan_loss_j, "need_j": o.need_j}
 
 
 class NoExchange(_Exchange):
@@ -148,7 +151,7 @@ def _warm_up() -> None:
     """The tank's and the observer's kernels once, on scratch state."""
     tank_send(EnergyTank(1.0, 0.0, 2.0).s, 0.0, 0.0, 0.0)
     scratch = TwoPortObserver(1.0).s
-    for kernel in (observer_j, given_j, need_j):
+    for kernel in (observer_j, given_j, loan_loss_j, need_j):
         kernel(scratch)
     observer_receive(scratch, 0.0, 0.0, 0.0)
     observer_lend(scratch, 0.0, 0.0)

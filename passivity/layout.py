@@ -92,10 +92,10 @@ FLOW = Layout("Flow", out_j=1, in_j=1)
 #: EnergyTank.s: H, H(0), net port energy, packets sent and received, cut by H_max, H_min, H_max
 TANK = Layout("Tank", level=1, initial=1, port=1, sent=1, received=1, dissipated=1, min=1,
               max=1)
-#: TwoPortObserver.s: E(0), [E_out, E_in], E_pc, G_remote (the newest E_in + L received),
-#: L (lent so far), the remote's newest request total Q and its seq
+#: TwoPortObserver.s: E(0), [E_out, E_in], E_pc, G_remote (the newest E_in + η L received),
+#: L (lent so far), the remote's newest request total Q and its seq, the loan share η
 OBSERVER = Layout("Observer", initial=1, flow=FLOW, pc=1, remote_in=1, lent=1, remote_q=1,
-                  remote_seq=1)
+                  remote_seq=1, loan_share=1)
 
 #: every master mode (all of the off mode's): the port's energy flow, the hard force limit
 #: per fingertip

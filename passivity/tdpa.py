@@ -18,20 +18,25 @@ reference step, a flow, is slowed by exactly the energy of the deficit).
 ports together never exceeds what entered at both plus 2 E(0); W_m >= 0 and W_s >= 0 are a
 sufficient split of that condition (Ryu, Artigas, Preusche), and their sum is what matters:
 
-    W_m + W_s + (G_m - G_m,received) + (G_s - G_s,received) = 2 E(0) - Σ_x (E_out - E_pc - E_in)_x
+    W_m + W_s + (G_m - G_m,received) + (G_s - G_s,received) + Σ_x (1 - η) L_x
+        = 2 E(0) - Σ_x (E_out - E_pc - E_in)_x
 
 (the energy in flight is what was given but not yet received). Energy the slave's port gave
 the channel (its damper's take, relaxed springs) collects in W_m while the operator only
 moves freely, and the slave, whose steps cost energy, starves at W_s = 0. So a side moves
 part of its W to the other one when that one asks: L += x lowers its own W by x and raises
-the remote's by x once a message arrives, and leaves the sum, hence the bound, unchanged.
+the remote's by η x once a message arrives (G = E_in + η L); the rest, (1 - η) x, the layer
+dissipates, so the sum, hence the bound, only drops. The loss is what damps a loop that
+lives on loans: energy the slave's port returns to the master and borrows back loses the
+share 1 - η on every round, where a lossless loan (η = 1) let the stiff squeeze at 50 %
+loss ring on it (the observers never reached zero, so no PC acted).
 
 The request is closed-loop over the delay. With every message a side sends its request
 total Q = G_remote,received + max(0, W_req - W): what it has received so far plus what it
 lacks below its request level W_req. The lender's need = Q - G (the newest Q by seq, G its
 own total now) is the shortage less everything given since the remote composed Q, i.e. the
 energy already on its way (loans, and the master's port input E_in, the operator's work);
-it lends x = min(need, W - W_lend, cap) per message, so a long delay does not make it pay a
+it lends x = min(need / η, W - W_lend, cap) per message, so a long delay does not make it pay a
 shortage twice (a fixed rate while "short" overpaid the squeeze at 400 ms one way by two
 round trips of loans, and it kept moving). A loan never takes the lender below W_lend
 (>= W_req: the two sides never lend back and forth; by default E(0), so the master lends
@@ -65,8 +70,15 @@ def observer_j(s: np.ndarray) -> float:
 
 @njit(cache=True)
 def given_j(s: np.ndarray) -> float:
-    """G = E_in + L: everything this side has given the channel (the value it transmits), J."""
-    return s[E_IN] + s[O.lent]
+    """G = E_in + η L: everything this side has given the channel (the value it transmits;
+    of what it lent, the share η reaches the remote), J."""
+    return s[E_IN] + s[O.loan_share] * s[O.lent]
+
+
+@njit(cache=True)
+def loan_loss_j(s: np.ndarray) -> float:
+    """(1 − η) L: the energy this side's loans dissipated, J."""
+    return (1.0 - s[O.loan_share]) * s[O.lent]
 
 
 @njit(cache=True)
@@ -98,9 +110,9 @@ def commit(s: np.ndarray, delivered_j: float, dissipated_j: float) -> None:
 
 @njit(cache=True)
 def observer_lend(s: np.ndarray, lend_level_j: float, cap_j: float) -> float:
-    """Lend x = min(need, W - W_lend, cap) when positive (L += x: W drops by x); returns G,
-    the cumulative value to transmit, J."""
-    x = min(need_j(s), observer_j(s) - lend_level_j, cap_j)
+    """Lend x = min(need / η, W - W_lend, cap) when positive (L += x: W drops by x, the
+    remote's rises by η x); returns G, the cumulative value to transmit, J."""
+    x = min(need_j(s) / s[O.loan_share], observer_j(s) - lend_level_j, cap_j)
     if x > 0.0:
         s[O.lent] += x
     return given_j(s)
@@ -120,11 +132,16 @@ def observer_receive(s: np.ndarray, given: float, request: float, seq: float) ->
 class TwoPortObserver:
     """One side's passivity observer W = E(0) + G_remote - E_out - L + E_pc (state ``s``)."""
 
-    def __init__(self, initial_j: float = 0.0, s: np.ndarray | None = None) -> None:
-        """``s``: the OBSERVER.size floats to keep the state in (a view into a larger array)."""
+    def __init__(self, initial_j: float = 0.0, s: np.ndarray | None = None,
+                 loan_share: float = 1.0) -> None:
+        """``s``: the OBSERVER.size floats to keep the state in (a view into a larger array);
+        ``loan_share``: η ∈ (0, 1], the share of a loan the remote receives."""
+        if not 0.0 < loan_share <= 1.0:
+            raise ValueError(f"loan_share {loan_share} is outside (0, 1]")
         self.s = OBSERVER.new() if s is None else s
         self.s[:] = 0.0
         self.s[O.initial] = initial_j  # bounded initial storage (passive with E(0))
+        self.s[O.loan_share] = loan_share
         self.s[O.remote_seq] = -math.inf  # no request seen
         self.flow = EnergyFlow(OBSERVER.view(self.s, "flow"))  # of the requested port energy
 
@@ -149,8 +166,13 @@ class TwoPortObserver:
 
     @property
     def given_j(self) -> float:
-        """G = E_in + L, the cumulative value this side transmits, J."""
+        """G = E_in + η L, the cumulative value this side transmits, J."""
         return given_j(self.s)
+
+    @property
+    def loan_loss_j(self) -> float:
+        """(1 − η) L, the energy this side's loans dissipated, J."""
+        return loan_loss_j(self.s)
 
     @property
     def need_j(self) -> float:

@@ -155,9 +155,10 @@ class _Probe:
                    for series in self.work.values())
 
     def _tdpa_ledger(self, m: dict[str, float], s: dict[str, float], sent_now: bool) -> None:
-        """W_m + W_s + in flight = 2 E(0) - Σ (E_out - E_pc - E_in) over both sides, the
-        energy in flight taken from the wire (the newest G each side published less the
-        newest the other has read, G_remote); and the same bound on the exact port energy.
+        """W_m + W_s + in flight + (1 - η) L = 2 E(0) - Σ (E_out - E_pc - E_in) over both
+        sides (the loans' loss on the left), the energy in flight taken from the wire (the
+        newest G each side published less the newest the other has read, G_remote); and the
+        same bound on the exact port energy.
         Checked when the master has just published its G (the ObjectCommand of this cycle:
         the master books port energy at 1 kHz and sends at f_s)."""
         w_m, w_s = m["observer_j"], s["observer_j"]
@@ -170,7 +171,8 @@ class _Probe:
         budget = 2 * PassivityConfig().tdpa_initial_j
         booked = sum(x["e_out_j"] - x["e_pc_j"] - x["e_in_j"] for x in (m, s))
         exact = m["port_out_j"] - m["port_in_j"] + s["port_out_j"] - s["port_in_j"]
-        error = abs(w_m + w_s + in_flight - (budget - booked))
+        lost = m["loan_loss_j"] + s["loan_loss_j"]  # what the loans dissipated, (1 - η) L
+        error = abs(w_m + w_s + in_flight + lost - (budget - booked))
         self.identity_error = error if math.isnan(self.identity_error) else max(
             self.identity_error, error)
         self.exact_margin = min(self.exact_margin, budget - exact - w_m - w_s - in_flight)

@@ -276,17 +276,19 @@ def _spend(s: SlavePassivity, energy_j: float, packet: EnergyPacket | None = Non
 
 
 def _sum_j(m: MasterPassivity, s: SlavePassivity, read_by_s: float, read_by_m: float) -> float:
-    """W_m + W_s + the energy in flight: each side's G less the newest G the remote has read."""
+    """W_m + W_s + the energy in flight (each side's G less the newest G the remote has read)
+    + what the loans dissipated ((1 - η) L on each side)."""
     return (m.observer.observer_j + s.observer.observer_j
-            + (m.observer.given_j - read_by_s) + (s.observer.given_j - read_by_m))
+            + (m.observer.given_j - read_by_s) + (s.observer.given_j - read_by_m)
+            + m.observer.loan_loss_j + s.observer.loan_loss_j)
 
 
 def test_tdpa_a_loan_pays_a_request_once_over_the_delay_and_keeps_the_sum():
     """The slave's springs gave the channel 20 mJ (its input: W_m rises above E(0) = W_lend
     once it arrives), then it spent its W: its request Q = G_m received + (W_req - W_s); the
-    master lends
-    min(need, W - W_lend, cap) per message, need = Q - G_m, so a request repeated over a long
-    delay is paid once; W_m + W_s + in flight does not change."""
+    master lends min(need / η, W - W_lend, cap) per message, need = Q - G_m, so a request
+    repeated over a long delay is paid once, the slave receives the share η of it (exactly
+    its shortage) and W_m + W_s + in flight + the loans' loss (1 - η) L does not change."""
     cfg, m, s = _tdpa()
     assert _step(s, 0.2, -0.2) == pytest.approx(-0.02)  # relaxed: 20 mJ of input energy
     _spend(s, cfg.tdpa_initial_j - 3e-3)
@@ -302,10 +304,13 @@ def test_tdpa_a_loan_pays_a_request_once_over_the_delay_and_keeps_the_sum():
     for seq in range(100):  # the request in every slave message; no loan has arrived yet
         m.step(zero, zero, zero, 1e-3, packet=EnergyPacket(seq, g_s, q))
         totals.append(m.energy_out_j())
-    assert m.observer.lent_j == pytest.approx(shortage)  # once, not once per message
+    eta = cfg.tdpa_loan_share
+    assert eta < 1.0  # the default loans are lossy
+    assert m.observer.lent_j == pytest.approx(shortage / eta)  # once, not once per message
+    assert m.observer.loan_loss_j == pytest.approx((1.0 - eta) * shortage / eta)
     assert np.diff([0.0, *totals]).max() <= cfg.tdpa_lend_max_j + 1e-15
     assert m.observer.need_j == pytest.approx(0.0, abs=1e-15)
-    assert m.observer.observer_j == pytest.approx(cfg.tdpa_initial_j + g_s - shortage)
+    assert m.observer.observer_j == pytest.approx(cfg.tdpa_initial_j + g_s - shortage / eta)
     assert _sum_j(m, s, 0.0, g_s) == pytest.approx(before, abs=1e-15)
     # an older request (reordered) or a duplicate is not newer: nothing more is lent
     m.step(zero, zero, zero, 1e-3, packet=EnergyPacket(50, g_s, 10 * q))
