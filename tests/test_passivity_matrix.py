@@ -316,6 +316,14 @@ def test_tdpa_keeps_every_sample_passive_and_degrades_gracefully(cell):
     check_tdpa(simulate(cell, "tdpa"), cell)
 
 
+@pytest.mark.parametrize("seed", [1, 3])
+def test_tdpa_does_not_ring_on_loans_at_half_loss(seed):
+    """The stiff squeeze at 50 ms round trip with half the messages lost, over network seeds
+    (seed 3 rang at 5 Hz with lossless loans: 0.0104 m/s RMS at the end, docs/passivity.md)."""
+    cell = Cell("squeeze", 50, 0.5)
+    check_tdpa(simulate(cell, "tdpa", seed=seed), cell)
+
+
 def run_full_matrix(mode: str, checks, columns: str, extra) -> None:
     """Every cell in ``mode``, each run through ``checks``; prints the per-cell table: the
     tracking RMS, the force error against the no-delay run, the two mode-specific columns
