@@ -31,7 +31,9 @@ from typing import ClassVar
 import numpy as np
 
 from contract.params import ParamError, check_params, finite_vec3, param
+from slave_hand.controllers import CONTROLLERS, hand_rule
 from slave_hand.hand_specs import ALL_FINGERS, DLR_FINGERS, HANDS
+from slave_hand.ipc_config import IpcConfig
 from slave_hand.pinch_config import PinchConfig
 
 #: The DLR-HIT Hand II's fingers, in hand order.
@@ -53,6 +55,11 @@ def _grasping_fingers(value: tuple[str, ...], cfg: SlaveConfig) -> str | None:
     (``HandSpec.rule``)."""
     spec = HANDS.get(cfg.hand)
     return None if spec is None else spec.rule(tuple(value), cfg)
+
+
+def _controller_hand(value: str, cfg: SlaveConfig) -> str | None:
+    """Relation of ``SlaveConfig.controller``: a controller the chosen hand can run."""
+    return hand_rule(value, cfg.hand)
 
 
 def _rotation(value: tuple[tuple[float, ...], ...]) -> str | None:
@@ -109,8 +116,11 @@ class SlaveConfig:
         None, choices=ALL_FINGERS, relation=_grasping_fingers, key=True,
         help="grasping fingers (kept in hand order; default: the hand's): "
         + "; ".join(spec.fingers_help for spec in HANDS.values()))
-    controller: str = param("object_mapping", choices=("object_mapping",), key=True,
-                            help="slave object-level controller")
+    controller: str = param("object_mapping", choices=tuple(CONTROLLERS), key=True,
+                            relation=_controller_hand, help=(
+                                "slave object-level controller: joint-reference steps "
+                                "(object_mapping) or a torque controller on dlr_hit_ii "
+                                "(docs/controllers.md)"))
     physics_rate_hz: float = param(PHYSICS_RATE_HZ, unit="Hz", range=(0.0, None), open="lo",
                                    help="MuJoCo step and joint impedance rate")
     mapping_rate_hz: float = param(200.0, unit="Hz", range=(10.0, None), key="rate_hz", help=(
@@ -161,6 +171,7 @@ class SlaveConfig:
     seed: int = param(0, help="seed of the torque noise and bias draws")
     object: ObjectConfig = param(factory=ObjectConfig, help="the grasped object (dlr_hit_ii)")
     pinch: PinchConfig = param(factory=PinchConfig, help="the pinch's controller (soft_pinch)")
+    ipc: IpcConfig = param(factory=IpcConfig, help="the IPC (controller = \"ipc\")")
 
     def __post_init__(self) -> None:
         # TOML gives lists: store tuples so the config stays hashable (grasp cache key); the
@@ -202,3 +213,4 @@ class SlaveConfig:
                              f"divide the {self.physics_rate_hz:g} Hz physics rate")
         self.object.validate()
         self.pinch.validate()
+        self.ipc.validate()

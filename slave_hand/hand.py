@@ -4,6 +4,8 @@
 :meth:`step` computes the impedance torques at the current state (gravity from Pinocchio)
 and advances MuJoCo by one physics period; :meth:`read_torques` samples the torque sensors.
 Everything above it (grasp acquisition, the node's slave mapping) only changes q_ref.
+With a :class:`~slave_hand.torque_control.TorqueController` set (:meth:`SlaveHand.
+use_controller`), :meth:`step` writes that controller's torques into ``ctrl`` instead.
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ from slave_hand.config import SlaveConfig
 from slave_hand.contacts import FingerContact, fingertip_contacts
 from slave_hand.controller import JointImpedance
 from slave_hand.kinematics import HandKinematics
-from slave_hand.model import HandModel
+from slave_hand.model import HandModel, coupled_torque_kernel
 from slave_hand.sensing import TorqueReading, TorqueSensors
+from slave_hand.torque_control import TorqueController
 
 
 class SlaveHand:
@@ -39,6 +42,12 @@ class SlaveHand:
         self._qpos, self._qvel = self.d.qpos, self.d.qvel
         self._q_full = self.d.qpos[: hand.index.nq_hand]
         self.tau_cmd = self.d.ctrl  # actuators are the actuated joints, in order (load_hand)
+        self.torque_controller: TorqueController | None = None  # None: joint impedance
+
+    def use_controller(self, controller: TorqueController | None) -> None:
+        """Run ``controller`` at the physics rate instead of the joint impedance (None: back
+        to the joint impedance on q_ref)."""
+        self.torque_controller = controller
 
     @property
     def q_full(self) -> np.ndarray:
@@ -75,8 +84,14 @@ class SlaveHand:
         return self.sensors.external(self.d, self.tau_gravity, cols)
 
     def step(self) -> None:
-        """One physics period: gravity model, impedance torques (into ``ctrl``), ``mj_step``."""
+        """One physics period: gravity model, impedance torques (into ``ctrl``), ``mj_step``;
+        with a torque controller, its torques instead of the impedance's."""
         kin = self.kin
+        if self.torque_controller is not None:
+            coupled_torque_kernel(kin.C, kin.gravity(self._q_full), self.tau_gravity)
+            self.torque_controller.torque_into(self, self.tau_cmd)
+            mujoco.mj_step(self.m, self.d)
+            return
         self.controller.torque_into(self.q_ref, self._qpos, self._qvel, self._act, kin.C,
                                     kin.gravity(self._q_full), self.tau_gravity, self.tau_cmd)
         mujoco.mj_step(self.m, self.d)

@@ -19,6 +19,11 @@ A :class:`TorqueController` has two rates:
 it: the goal is the start pose and grip. :meth:`TorqueController.stiffness` is the object
 stiffness the controller is designed to have at the current grasp (the passivity port's
 spring, and the docs' numbers).
+
+The grip ``grip_n`` is the RMS over the fingertips of the internal force: ‖y‖ = √N grip_n
+for the internal force y (3N,) of N fingertips (the null-space part of the contact forces).
+:class:`slave_hand.hand.SlaveHand` refreshes ``hand.tau_gravity`` (Cᵀ g(q), the gravity model
+its torque sensors subtract too) before each :meth:`TorqueController.torque_into`.
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ class HeldGrasp(NamedTuple):
     points_Ns: np.ndarray  # (nf, 3) fingertip contact points at the start, {N_s}
     palm_T_object: np.ndarray  # (7,) measured object pose at the start
     grip_n: float  # grip at the start, N
+    normals_Ns: np.ndarray | None = None  # (nf, 3) outward object normals at the contacts
 
 
 @runtime_checkable

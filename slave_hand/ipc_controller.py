@@ -1,0 +1,216 @@
+"""The Intrinsically Passive Controller on the DLR-HIT Hand II (IPC paper eqs. 7–15, 22–25).
+
+A :class:`slave_hand.torque_control.TorqueController`. A virtual object (mass m_v, inertia
+i_v I₃, pose x_v in {N_s}) is simulated at the physics rate (IPC paper eq. 7). The object
+spring K_o = blockdiag(K_t, K_r) ties it to the desired pose x_v,d (IPC paper eq. 11); a
+coupling spring k_c I₃ ties each virtual contact point p_c,i (fixed in the virtual object) to
+its fingertip's contact point p_f,i (fixed in the distal link; IPC paper eq. 12). The
+fingertips get f_f = K_c (p_c − p_f) + f_cd, the virtual object −f_c at the p_c plus the
+object spring (eqs. 8–13), the joints τ = Jᵀ f_f + Cᵀ g (eq. 15).
+
+The grip: at the start the virtual contact points sit 1/k_c · y inside the fingertips, y the
+internal force of the held grasp (the inward normals projected on the null space of G_r,
+scaled to an RMS of ``grip_n`` per fingertip), so the coupling springs squeeze with y and the
+virtual object is at equilibrium where the real one is: nothing moves. A new grip scales y.
+
+Once per mapping cycle (:meth:`IpcController.set_goal`) the controller refreshes the contact
+Jacobian J and the fingertip points from Pinocchio, G_v, G_r, the damping design (eqs. 22–24:
+double diagonalization of (K, M), M = blockdiag(m_v I₃, i_v I₃, Λ_f + P ᵀ M_o P) with Λ_f the
+fingertips' Cartesian inertia and P = (G_rᵀ)⁺ the object's share, eq. 25) and the designed
+K_eff (eq. 20). At the physics rate (:meth:`IpcController.torque_into`) the fingertip points
+are the cycle's plus J Δq, their velocities J q̇.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from mapping.grasp import grasp_matrix
+from mapping.ipc import (
+    closed_loop_stiffness,
+    coupling_stiffness,
+    damping_inputs_map,
+    effective_stiffness,
+    internal_force_direction,
+    modal_damping,
+    object_spring_stiffness,
+)
+from slave_hand.ipc_config import IpcConfig
+from slave_hand.torque_control import HeldGrasp, ObjectGoal
+
+if TYPE_CHECKING:
+    from slave_hand.config import SlaveConfig
+    from slave_hand.hand import SlaveHand
+
+GRAVITY_NS = np.array([0.0, 0.0, -9.81])  # gravity in {N_s} (the MJCF's −z)
+
+
+def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    R = np.empty((3, 3))
+    w, x, y, z = q
+    R[:] = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    return R
+
+
+class IpcController:
+    """IPC of a held grasp (module doc)."""
+
+    name = "ipc"
+
+    def __init__(self, config: IpcConfig, dt: float, object_mass: float,
+                 object_inertia: float) -> None:
+        self.config = config
+        self.dt = float(dt)
+        self.K_o = object_spring_stiffness(config.k_t, config.k_r)
+        self._k_c = float(config.k_c)
+        self._m_v, self._i_v = float(config.m_v), float(config.i_v)
+        self._m_o, self._i_o = float(object_mass), float(object_inertia)
+        self._weight = self._m_o * -GRAVITY_NS if config.object_weight else np.zeros(3)
+        self.started = False
+        self._hand: SlaveHand | None = None
+
+    @classmethod
+    def of(cls, config: SlaveConfig) -> IpcController:
+        """The IPC of ``config.ipc`` at the physics rate, for ``config.object``."""
+        obj = config.object
+        inertia = (obj.mass * obj.size**2 / 6.0 if obj.shape == "box"
+                   else 0.1 * obj.mass * obj.size**2)  # cube m s²/6; sphere 2/5 m (s/2)²
+        return cls(config.ipc, 1.0 / config.physics_rate_hz, obj.mass, inertia)
+
+    # --- start --------------------------------------------------------------------------
+
+    def start(self, hand: SlaveHand, grasp: HeldGrasp) -> None:
+        kin, index = hand.kin, hand.hand.index
+        self.fingers = grasp.fingers
+        nf = len(grasp.fingers)
+        self._nf = nf
+        self.cols = np.concatenate([index.actuated(f) for f in grasp.fingers])
+        self._act_cols = index.act_joints[self.cols]
+        others = np.setdiff1d(np.arange(index.C.shape[1]), self.cols)
+        self._others, self._act_others = others, index.act_joints[others]
+        self._first = kin.first_joints(grasp.fingers)
+        self._joints = [index.distal_joint[f] for f in grasp.fingers]
+        self.K_c = coupling_stiffness(self._k_c, nf)
+        kin.update_joints(hand.q_full)
+        points = np.asarray(grasp.points_Ns, dtype=float)
+        self._local = [kin.data.oMi[j].actInv(p) for j, p in zip(self._joints, points,
+                                                                   strict=True)]
+        pose = np.asarray(grasp.palm_T_object, dtype=float)
+        self.p_v, self.R_v = pose[:3].copy(), _quat_to_matrix(pose[3:])
+        self.v_v, self.w_v = np.zeros(3), np.zeros(3)
+        self.o_r, self.R_r = self.p_v.copy(), self.R_v.copy()  # eq. 25 estimate
+        self.p_start, self.R_start = self.p_v.copy(), self.R_v.copy()
+        inward = (-np.asarray(grasp.normals_Ns, dtype=float) if grasp.normals_Ns is not None
+                  else self.p_v - points)
+        e = internal_force_direction(points, inward, self.p_v)
+        self.e = e
+        # r_i(g) = a_i + b_i g in the virtual object's frame (rest lengths: module doc)
+        self._a = (points - self.p_v) @ self.R_v
+        self._b = (np.sqrt(nf) / self._k_c) * e.reshape(nf, 3) @ self.R_v
+        self.grip_n = float(grasp.grip_n)
+        self.p_d, self.R_d = self.p_v.copy(), self.R_v.copy()
+        self._r = self._a + self._b * self.grip_n
+        self.hand_tau_max = hand.hand.tau_max
+        self.kq, self.dq = hand.controller.kq, hand.controller.dq
+        n = 3 * nf
+        self._xdot = np.zeros(6 + n)
+        self._f_ff = np.zeros(n)
+        self._refresh(hand)
+        self.started = True
+
+    # --- the object level ---------------------------------------------------------------
+
+    def set_goal(self, goal: ObjectGoal) -> None:
+        pose = np.asarray(goal.palm_T_object, dtype=float)
+        self.p_d = pose[:3].copy()
+        self.R_d = _quat_to_matrix(pose[3:])
+        self.grip_n = float(goal.grip_n)
+        self._r = self._a + self._b * self.grip_n
+        if self._hand is not None:
+            self._refresh(self._hand)
+
+    def _refresh(self, hand: SlaveHand) -> None:
+        """The per-cycle quantities at the current state (module doc)."""
+        self._hand = hand
+        kin = hand.kin
+        kin.update_joints(hand.q_full)
+        data = kin.data
+        self.p_f0 = np.array([data.oMi[j].act(p) for j, p in zip(self._joints, self._local,
+                                                                   strict=True)])
+        self.q0 = hand.d.qpos[self._act_cols].copy()
+        self.J = kin.contact_jacobian_of(self._first, self.p_f0)
+        p_c = self.p_v + self._r @ self.R_v.T
+        self.G_v = grasp_matrix(p_c, self.p_v, check_finite=False)
+        self.G_r = grasp_matrix(self.p_f0, self.o_r, check_finite=False)
+        self.P = np.linalg.pinv(self.G_r.T)  # eq. 25: ẋ_r = P ṗ_f
+        # fingertip Cartesian inertia of the grasping fingers, Λ_f = (J M⁻¹ Jᵀ)⁻¹
+        M_full = pin.crba(kin.model, data, hand.q_full)
+        M_full = np.triu(M_full) + np.triu(M_full, 1).T
+        C = kin.C
+        M_act = (C.T @ M_full[: C.shape[0], : C.shape[0]] @ C)[np.ix_(self.cols, self.cols)]
+        Lam = np.linalg.inv(self.J @ np.linalg.solve(M_act, self.J.T))
+        M_o = np.diag([self._m_o] * 3 + [self._i_o] * 3)
+        n = 3 * self._nf
+        M = np.zeros((6 + n, 6 + n))
+        M[:3, :3] = self._m_v * np.eye(3)
+        M[3:6, 3:6] = self._i_v * np.eye(3)
+        M[6:, 6:] = 0.5 * (Lam + Lam.T) + self.P.T @ M_o @ self.P
+        K = closed_loop_stiffness(self.K_o, self.K_c, self.G_v)
+        self.design = modal_damping(K, M, self.config.xi)
+        self.B = damping_inputs_map(self.G_v, self.design.D)
+        self.K_eff = effective_stiffness(self.K_o, self.K_c, self.G_v, self.G_r)
+        w = np.zeros(6)
+        w[:3] = self._weight
+        self._f_ff = np.linalg.pinv(self.G_r) @ w
+
+    def stiffness(self) -> np.ndarray:
+        return self.K_eff
+
+    # --- the low level --------------------------------------------------------------------
+
+    def torque_into(self, hand: SlaveHand, out: np.ndarray) -> None:
+        qpos, qvel, dt = hand.d.qpos, hand.d.qvel, self.dt
+        nf = self._nf
+        J = self.J
+        qdot = qvel[self._act_cols]
+        p_f = self.p_f0 + (J @ (qpos[self._act_cols] - self.q0)).reshape(nf, 3)
+        pdot = J @ qdot
+        rot = self._r @ self.R_v.T  # p_c − p_v
+        p_c = self.p_v + rot
+        xdot = self._xdot
+        xdot[:3], xdot[3:6], xdot[6:] = self.v_v, self.w_v, pdot
+        damp = self.B @ xdot  # (f_cd; w_vod), eq. 24
+        n = 3 * nf
+        f_f = self._k_c * (p_c - p_f).reshape(-1) + damp[:n]  # eqs. 9, 12, 13
+        f_c = -f_f.reshape(nf, 3)
+        # the virtual object (eq. 7): coupling forces at p_c and the object spring (eq. 11)
+        force = f_c.sum(axis=0) + self.config.k_t * (self.p_d - self.p_v) - damp[n : n + 3]
+        phi = pin.log3(self.R_d @ self.R_v.T)
+        moment = (np.cross(rot, f_c).sum(axis=0) + self.config.k_r * phi - damp[n + 3 :])
+        self.v_v += (dt / self._m_v) * force
+        self.w_v += (dt / self._i_v) * moment
+        self.p_v += dt * self.v_v
+        self.R_v = pin.exp3(dt * self.w_v) @ self.R_v
+        # the real object's estimate (eq. 25)
+        xr = self.P @ pdot
+        self.o_r += dt * xr[:3]
+        self.R_r = pin.exp3(dt * xr[3:]) @ self.R_r
+        # eq. 15 and gravity; the other fingers hold their references (joint impedance)
+        tau_g = hand.tau_gravity
+        tau = J.T @ (f_f + self._f_ff)
+        out[self.cols] = tau + tau_g[self.cols]
+        o, ao = self._others, self._act_others
+        out[o] = (self.kq[o] * (hand.q_ref[o] - qpos[ao]) - self.dq[o] * qvel[ao] + tau_g[o])
+        np.clip(out, -self.hand_tau_max, self.hand_tau_max, out=out)
+
+    # --- telemetry ------------------------------------------------------------------------
+
+    def virtual_pose(self) -> np.ndarray:
+        """[x y z qw qx qy qz] (7,) of the virtual object in {N_s}."""
+        q = pin.Quaternion(self.R_v)
+        return np.concatenate([self.p_v, [q.w, q.x, q.y, q.z]])
