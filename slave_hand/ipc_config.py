@@ -1,8 +1,9 @@
 """Configuration of the Intrinsically Passive Controller (``slave.controller = "ipc"``).
 
 The defaults are the IPC paper's Table II (object spring K_t, K_r, coupling springs K_c,
-virtual object m_v, I_v, damping coefficient ξ); the grip range bounds what the operator's
-squeeze can ask, the travel the object goal around its start (the passivity port's range).
+virtual object m_v, I_v), but for the damping coefficient ξ (docs/controllers.md); the grip
+range bounds what the operator's squeeze can ask, the travel the object goal around its start
+(the passivity port's range).
 """
 
 from __future__ import annotations
@@ -34,8 +35,9 @@ class IpcConfig:
                        help="virtual object mass m_v (IPC paper Table II)")
     i_v: float = param(0.003, unit="kg·m²", range=(0.0, None), open="lo",
                        help="virtual object inertia I_v = i_v I₃ (IPC paper Table II)")
-    xi: float = param(1.0, range=(0.0, 5.0), help=(
-        "damping coefficient ξ of the double-diagonalization design (IPC paper Table II)"))
+    xi: float = param(0.7, range=(0.0, 5.0), help=(
+        "damping coefficient ξ of the double-diagonalization design (the IPC paper's Table "
+        "II has 1; 0.7 settles a 10 mm step in < 300 ms on this hand, docs/controllers.md)"))
     grip_range: tuple[float, float] = param((0.2, 3.0), unit="N", rule=_grip_range, help=(
         "range of the grip (RMS internal force per fingertip) under the operator's squeeze"))
     travel: float = param(0.03, unit="m", range=(0.0, 0.1), open="lo",
@@ -45,6 +47,11 @@ class IpcConfig:
                         help="the goal's rotation vector from the start, per axis")
     object_weight: bool = param(True, help=(
         "the fingertips also carry the object's weight (feed-forward, min-norm over G_r)"))
+
+    track_contacts: bool = param(False, help=(
+        "the coupling springs' fingertip ends follow the measured contact points once per "
+        "mapping cycle (False: fixed to the distal links at the start, the paper's "
+        "assumption 3)"))
 
     def __post_init__(self) -> None:
         if isinstance(self.grip_range, list):

@@ -38,6 +38,7 @@ from mapping.ipc import (
     modal_damping,
     object_spring_stiffness,
 )
+from slave_hand.contacts import ContactReader
 from slave_hand.ipc_config import IpcConfig
 from slave_hand.torque_control import HeldGrasp, ObjectGoal
 
@@ -96,6 +97,7 @@ class IpcController:
         self._first = kin.first_joints(grasp.fingers)
         self._joints = [index.distal_joint[f] for f in grasp.fingers]
         self.K_c = coupling_stiffness(self._k_c, nf)
+        self._reader = ContactReader(hand.m, index, grasp.fingers)
         kin.update_joints(hand.q_full)
         points = np.asarray(grasp.points_Ns, dtype=float)
         self._local = [kin.data.oMi[j].actInv(p) for j, p in zip(self._joints, points,
@@ -116,6 +118,7 @@ class IpcController:
         self.p_d, self.R_d = self.p_v.copy(), self.R_v.copy()
         self._r = self._a + self._b * self.grip_n
         self.hand_tau_max = hand.hand.tau_max
+        self._armature = hand.m.dof_armature[: index.nq_hand].copy()  # the drives' inertia
         self.kq, self.dq = hand.controller.kq, hand.controller.dq
         n = 3 * nf
         self._xdot = np.zeros(6 + n)
@@ -140,6 +143,12 @@ class IpcController:
         kin = hand.kin
         kin.update_joints(hand.q_full)
         data = kin.data
+        if self.config.track_contacts:  # the spring ends follow the contacts rolling on the tips
+            reader = self._reader
+            reader.read(hand.d)
+            for k, j in enumerate(self._joints):
+                if reader.touching[k]:
+                    self._local[k] = data.oMi[j].actInv(reader.point[k].copy())
         self.p_f0 = np.array([data.oMi[j].act(p) for j, p in zip(self._joints, self._local,
                                                                    strict=True)])
         self.q0 = hand.d.qpos[self._act_cols].copy()
@@ -152,7 +161,9 @@ class IpcController:
         M_full = pin.crba(kin.model, data, hand.q_full)
         M_full = np.triu(M_full) + np.triu(M_full, 1).T
         C = kin.C
-        M_act = (C.T @ M_full[: C.shape[0], : C.shape[0]] @ C)[np.ix_(self.cols, self.cols)]
+        n_hand = C.shape[0]
+        M_hand = M_full[:n_hand, :n_hand] + np.diag(self._armature)
+        M_act = (C.T @ M_hand @ C)[np.ix_(self.cols, self.cols)]
         Lam = np.linalg.inv(self.J @ np.linalg.solve(M_act, self.J.T))
         M_o = np.diag([self._m_o] * 3 + [self._i_o] * 3)
         n = 3 * self._nf
