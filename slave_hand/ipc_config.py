@@ -48,6 +48,8 @@ class IpcConfig:
     object_weight: bool = param(True, help=(
         "the fingertips also carry the object's weight (feed-forward, min-norm over G_r)"))
 
+    design_period_s: float = param(0.02, unit="s", range=(0.0, 1.0), help=(
+        "the damping design and K_eff are recomputed this often (0: every mapping cycle)"))
     track_contacts: bool = param(False, help=(
         "the coupling springs' fingertip ends follow the measured contact points once per "
         "mapping cycle (False: fixed to the distal links at the start, the paper's "

@@ -14,7 +14,8 @@ scaled to an RMS of ``grip_n`` per fingertip), so the coupling springs squeeze w
 virtual object is at equilibrium where the real one is: nothing moves. A new grip scales y.
 
 Once per mapping cycle (:meth:`IpcController.set_goal`) the controller refreshes the contact
-Jacobian J and the fingertip points from Pinocchio, G_v, G_r, the damping design (eqs. 22–24:
+Jacobian J and the fingertip points from Pinocchio, G_v, G_r and the object's weight share;
+every ``design_period_s`` (and at the start) the damping design (eqs. 22–24:
 double diagonalization of (K, M), M = blockdiag(m_v I₃, i_v I₃, Λ_f + P ᵀ M_o P) with Λ_f the
 fingertips' Cartesian inertia and P = (G_rᵀ)⁺ the object's share, eq. 25) and the designed
 K_eff (eq. 20). At the physics rate (:meth:`IpcController.torque_into`) the fingertip points
@@ -38,6 +39,7 @@ from mapping.ipc import (
     modal_damping,
     object_spring_stiffness,
 )
+from mapping.ipc_kernels import ipc_step_kernel
 from slave_hand.contacts import ContactReader
 from slave_hand.ipc_config import IpcConfig
 from slave_hand.torque_control import HeldGrasp, ObjectGoal
@@ -64,7 +66,7 @@ class IpcController:
     name = "ipc"
 
     def __init__(self, config: IpcConfig, dt: float, object_mass: float,
-                 object_inertia: float) -> None:
+                 object_inertia: float, mapping_rate_hz: float = 200.0) -> None:
         self.config = config
         self.dt = float(dt)
         self.K_o = object_spring_stiffness(config.k_t, config.k_r)
@@ -72,6 +74,11 @@ class IpcController:
         self._m_v, self._i_v = float(config.m_v), float(config.i_v)
         self._m_o, self._i_o = float(object_mass), float(object_inertia)
         self._weight = self._m_o * -GRAVITY_NS if config.object_weight else np.zeros(3)
+        self._gains = np.array([config.k_c, config.k_t, config.k_r, config.m_v, config.i_v,
+                                self.dt])
+        self._M_o = np.array([self._m_o] * 3 + [self._i_o] * 3)
+        # the damping design every design_period_s (the grasp changes slowly), ≥ 1 cycle
+        self._design_every = max(1, round(config.design_period_s * mapping_rate_hz))
         self.started = False
         self._hand: SlaveHand | None = None
 
@@ -81,7 +88,8 @@ class IpcController:
         obj = config.object
         inertia = (obj.mass * obj.size**2 / 6.0 if obj.shape == "box"
                    else 0.1 * obj.mass * obj.size**2)  # cube m s²/6; sphere 2/5 m (s/2)²
-        return cls(config.ipc, 1.0 / config.physics_rate_hz, obj.mass, inertia)
+        return cls(config.ipc, 1.0 / config.physics_rate_hz, obj.mass, inertia,
+                   config.mapping_rate_hz)
 
     # --- start --------------------------------------------------------------------------
 
@@ -123,6 +131,7 @@ class IpcController:
         n = 3 * nf
         self._xdot = np.zeros(6 + n)
         self._f_ff = np.zeros(n)
+        self._cycles = self._design_every  # design at the start
         self._refresh(hand)
         self.started = True
 
@@ -152,32 +161,41 @@ class IpcController:
         self.p_f0 = np.array([data.oMi[j].act(p) for j, p in zip(self._joints, self._local,
                                                                    strict=True)])
         self.q0 = hand.d.qpos[self._act_cols].copy()
-        self.J = kin.contact_jacobian_of(self._first, self.p_f0)
+        self.J = np.ascontiguousarray(kin.contact_jacobian_of(self._first, self.p_f0))
+        for R in (self.R_v, self.R_r):  # keep the integrated rotations orthonormal (polar
+            R[:] = R @ (1.5 * np.eye(3) - 0.5 * R.T @ R)  # decomposition, one Newton step)
         p_c = self.p_v + self._r @ self.R_v.T
         self.G_v = grasp_matrix(p_c, self.p_v, check_finite=False)
-        self.G_r = grasp_matrix(self.p_f0, self.o_r, check_finite=False)
-        self.P = np.linalg.pinv(self.G_r.T)  # eq. 25: ẋ_r = P ṗ_f
-        # fingertip Cartesian inertia of the grasping fingers, Λ_f = (J M⁻¹ Jᵀ)⁻¹
-        M_full = pin.crba(kin.model, data, hand.q_full)
+        G_r = self.G_r = grasp_matrix(self.p_f0, self.o_r, check_finite=False)
+        pinv_G_r = G_r.T @ np.linalg.inv(G_r @ G_r.T)  # full row rank (a grasp)
+        self.P = np.ascontiguousarray(pinv_G_r.T)  # eq. 25: ẋ_r = (G_rᵀ)⁺ ṗ_f
+        self._f_ff = np.ascontiguousarray(pinv_G_r[:, :3] @ self._weight)
+        self._cycles += 1
+        if self._cycles >= self._design_every:
+            self._cycles = 0
+            self._design(hand)
+
+    def _design(self, hand: SlaveHand) -> None:
+        """The damping design (eqs. 22–24) and K_eff (eq. 20) at the current grasp."""
+        kin = hand.kin
+        # fingertip Cartesian inertia of the grasping fingers, Λ_f = (J M⁻¹ Jᵀ)⁻¹, with the
+        # drives' armature (Pinocchio's crba holds the links only)
+        M_full = pin.crba(kin.model, kin.data, hand.q_full)
         M_full = np.triu(M_full) + np.triu(M_full, 1).T
         C = kin.C
         n_hand = C.shape[0]
         M_hand = M_full[:n_hand, :n_hand] + np.diag(self._armature)
         M_act = (C.T @ M_hand @ C)[np.ix_(self.cols, self.cols)]
         Lam = np.linalg.inv(self.J @ np.linalg.solve(M_act, self.J.T))
-        M_o = np.diag([self._m_o] * 3 + [self._i_o] * 3)
         n = 3 * self._nf
         M = np.zeros((6 + n, 6 + n))
         M[:3, :3] = self._m_v * np.eye(3)
         M[3:6, 3:6] = self._i_v * np.eye(3)
-        M[6:, 6:] = 0.5 * (Lam + Lam.T) + self.P.T @ M_o @ self.P
+        M[6:, 6:] = 0.5 * (Lam + Lam.T) + (self.P.T * self._M_o) @ self.P
         K = closed_loop_stiffness(self.K_o, self.K_c, self.G_v)
         self.design = modal_damping(K, M, self.config.xi)
-        self.B = damping_inputs_map(self.G_v, self.design.D)
+        self.B = np.ascontiguousarray(damping_inputs_map(self.G_v, self.design.D))
         self.K_eff = effective_stiffness(self.K_o, self.K_c, self.G_v, self.G_r)
-        w = np.zeros(6)
-        w[:3] = self._weight
-        self._f_ff = np.linalg.pinv(self.G_r) @ w
 
     def stiffness(self) -> np.ndarray:
         return self.K_eff
@@ -185,39 +203,12 @@ class IpcController:
     # --- the low level --------------------------------------------------------------------
 
     def torque_into(self, hand: SlaveHand, out: np.ndarray) -> None:
-        qpos, qvel, dt = hand.d.qpos, hand.d.qvel, self.dt
-        nf = self._nf
-        J = self.J
-        qdot = qvel[self._act_cols]
-        p_f = self.p_f0 + (J @ (qpos[self._act_cols] - self.q0)).reshape(nf, 3)
-        pdot = J @ qdot
-        rot = self._r @ self.R_v.T  # p_c − p_v
-        p_c = self.p_v + rot
-        xdot = self._xdot
-        xdot[:3], xdot[3:6], xdot[6:] = self.v_v, self.w_v, pdot
-        damp = self.B @ xdot  # (f_cd; w_vod), eq. 24
-        n = 3 * nf
-        f_f = self._k_c * (p_c - p_f).reshape(-1) + damp[:n]  # eqs. 9, 12, 13
-        f_c = -f_f.reshape(nf, 3)
-        # the virtual object (eq. 7): coupling forces at p_c and the object spring (eq. 11)
-        force = f_c.sum(axis=0) + self.config.k_t * (self.p_d - self.p_v) - damp[n : n + 3]
-        phi = pin.log3(self.R_d @ self.R_v.T)
-        moment = (np.cross(rot, f_c).sum(axis=0) + self.config.k_r * phi - damp[n + 3 :])
-        self.v_v += (dt / self._m_v) * force
-        self.w_v += (dt / self._i_v) * moment
-        self.p_v += dt * self.v_v
-        self.R_v = pin.exp3(dt * self.w_v) @ self.R_v
-        # the real object's estimate (eq. 25)
-        xr = self.P @ pdot
-        self.o_r += dt * xr[:3]
-        self.R_r = pin.exp3(dt * xr[3:]) @ self.R_r
-        # eq. 15 and gravity; the other fingers hold their references (joint impedance)
-        tau_g = hand.tau_gravity
-        tau = J.T @ (f_f + self._f_ff)
-        out[self.cols] = tau + tau_g[self.cols]
-        o, ao = self._others, self._act_others
-        out[o] = (self.kq[o] * (hand.q_ref[o] - qpos[ao]) - self.dq[o] * qvel[ao] + tau_g[o])
-        np.clip(out, -self.hand_tau_max, self.hand_tau_max, out=out)
+        """One physics period: ``mapping.ipc_kernels.ipc_step_kernel`` (eqs. 7–15, 25)."""
+        ipc_step_kernel(hand.d.qpos, hand.d.qvel, self._act_cols, self.q0, self.p_f0, self.J,
+                        self._r, self.p_v, self.v_v, self.w_v, self.R_v, self.o_r, self.R_r,
+                        self.p_d, self.R_d, self.B, self.P, self._f_ff, self._gains,
+                        hand.tau_gravity, self.cols, self._others, self._act_others, self.kq,
+                        self.dq, hand.q_ref, self.hand_tau_max, out)
 
     # --- telemetry ------------------------------------------------------------------------
 
