@@ -171,7 +171,9 @@ class SlaveConfig:
     seed: int = param(0, help="seed of the torque noise and bias draws")
     object: ObjectConfig = param(factory=ObjectConfig, help="the grasped object (dlr_hit_ii)")
     pinch: PinchConfig = param(factory=PinchConfig, help="the pinch's controller (soft_pinch)")
-    ipc: IpcConfig = param(factory=IpcConfig, help="the IPC (controller = \"ipc\")")
+    ipc: IpcConfig = param(factory=IpcConfig, key=True, help=(
+        "the IPC's springs, damping and ranges (controller = \"ipc\"; a [slave.ipc] table, "
+        "--set slave.ipc.xi=1; docs/controllers.md)"))
 
     def __post_init__(self) -> None:
         # TOML gives lists: store tuples so the config stays hashable (grasp cache key); the

@@ -3,43 +3,36 @@ object command.
 
 "object_mapping" (the default) is the slave mapping's joint-reference steps under the hand's
 own low-level controller (the DLR hand's joint impedance); every other entry is a
-:class:`slave_hand.torque_control.TorqueController` on the DLR-HIT Hand II, built lazily (a
-slave process imports only the controller it runs). Adding one: a builder and one entry of
+:class:`slave_hand.torque_control.TorqueController` on the DLR-HIT Hand II, named by the
+``"module:attribute"`` of its builder (``builder(slave_config) -> controller``) and imported
+only when chosen (a slave process imports only the controller it runs; the config, which
+reads the names here, imports no controller). Adding one: its module and one entry of
 :data:`CONTROLLERS`. The DLR hand's plugin (``slave_hand.registry``) runs a torque controller
-behind ``slave_hand.dlr_torque_plugin``. No physics is imported here (the config reads the
-names).
+behind ``slave_hand.dlr_torque_plugin``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import importlib
+from collections.abc import Mapping
 from types import MappingProxyType
-from typing import TYPE_CHECKING, NamedTuple
-
-if TYPE_CHECKING:
-    from slave_hand.config import SlaveConfig
-    from slave_hand.torque_control import TorqueController
+from typing import Any, NamedTuple
 
 
 class ControllerSpec(NamedTuple):
     """A controller as the config and the registry see it."""
 
     hands: tuple[str, ...]  # the slave.hand values it runs on
-    build: Callable[[SlaveConfig], TorqueController] | None  # None: the joint-reference path
+    builder: str | None  # "module:attribute" of builder(config); None: joint references
     help: str  # one line for the docs
-
-
-def _ipc(config: SlaveConfig) -> TorqueController:
-    from slave_hand.ipc_controller import IpcController
-
-    return IpcController.of(config)
 
 
 #: slave.controller -> its spec.
 CONTROLLERS: Mapping[str, ControllerSpec] = MappingProxyType({
     "object_mapping": ControllerSpec(("dlr_hit_ii", "soft_pinch"), None,
                                      "joint-reference steps of the slave mapping"),
-    "ipc": ControllerSpec(("dlr_hit_ii",), _ipc, "Intrinsically Passive Controller"),
+    "ipc": ControllerSpec(("dlr_hit_ii",), "slave_hand.ipc_controller:IpcController.of",
+                          "Intrinsically Passive Controller"),
 })
 
 
@@ -51,7 +44,19 @@ def hand_rule(controller: str, hand: str) -> str | None:
     return f"{controller!r} runs on slave.hand {' or '.join(map(repr, spec.hands))}, not {hand!r}"
 
 
-def build_controller(config: SlaveConfig) -> TorqueController | None:
-    """The torque controller ``config.controller`` names (None: the joint-reference path)."""
-    spec = CONTROLLERS[config.controller]
-    return None if spec.build is None else spec.build(config)
+def is_torque_controller(controller: str) -> bool:
+    """Whether ``controller`` commands the joint torques (else: joint references)."""
+    return CONTROLLERS[controller].builder is not None
+
+
+def build_controller(config: Any) -> Any:
+    """The slave_hand.torque_control.TorqueController ``config.controller`` names, for the
+    slave config ``config`` (None: the joint-reference path)."""
+    builder = CONTROLLERS[config.controller].builder
+    if builder is None:
+        return None
+    module, _, attribute = builder.partition(":")
+    target: Any = importlib.import_module(module)
+    for name in attribute.split("."):
+        target = getattr(target, name)
+    return target(config)

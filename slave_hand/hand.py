@@ -10,6 +10,8 @@ use_controller`), :meth:`step` writes that controller's torques into ``ctrl`` in
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import mujoco
 import numpy as np
 
@@ -19,7 +21,13 @@ from slave_hand.controller import JointImpedance
 from slave_hand.kinematics import HandKinematics
 from slave_hand.model import HandModel, coupled_torque_kernel
 from slave_hand.sensing import TorqueReading, TorqueSensors
-from slave_hand.torque_control import TorqueController
+
+
+class PhysicsRateTorques(Protocol):
+    """What :meth:`SlaveHand.step` needs of a :class:`slave_hand.torque_control.
+    TorqueController` (named structurally: that module refers to this one)."""
+
+    def torque_into(self, hand: SlaveHand, out: np.ndarray) -> None: ...
 
 
 class SlaveHand:
@@ -42,9 +50,9 @@ class SlaveHand:
         self._qpos, self._qvel = self.d.qpos, self.d.qvel
         self._q_full = self.d.qpos[: hand.index.nq_hand]
         self.tau_cmd = self.d.ctrl  # actuators are the actuated joints, in order (load_hand)
-        self.torque_controller: TorqueController | None = None  # None: joint impedance
+        self.torque_controller: PhysicsRateTorques | None = None  # None: joint impedance
 
-    def use_controller(self, controller: TorqueController | None) -> None:
+    def use_controller(self, controller: PhysicsRateTorques | None) -> None:
         """Run ``controller`` at the physics rate instead of the joint impedance (None: back
         to the joint impedance on q_ref)."""
         self.torque_controller = controller

@@ -12,14 +12,14 @@ from collections.abc import Callable, Mapping
 from types import MappingProxyType
 
 from slave_hand.config import SlaveConfig
-from slave_hand.controllers import CONTROLLERS
+from slave_hand.controllers import is_torque_controller
 from slave_hand.hand_plugin import SlaveHandPlugin
 
 
 def _dlr_hit_ii(config: SlaveConfig) -> SlaveHandPlugin:
     """The DLR hand under joint impedance, or under the torque controller ``slave.controller``
     names (slave_hand.controllers)."""
-    if CONTROLLERS[config.controller].build is not None:
+    if is_torque_controller(config.controller):
         from slave_hand.dlr_torque_plugin import DlrTorqueHand
 
         return DlrTorqueHand(config)

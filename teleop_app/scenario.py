@@ -270,6 +270,11 @@ def _apply_override(raw: dict[str, Any], item: str, path: Path) -> None:
     section = raw.setdefault(table, {})
     if not isinstance(section, dict):
         raise InputError(f"{path}: {table}: is not a table")
+    *inner, key = key.split(".")  # a key of a sub-table: --set slave.ipc.xi=1
+    for name in inner:
+        section = section.setdefault(name, {})
+        if not isinstance(section, dict):
+            raise InputError(f"{path}: {table}.{name}: is not a table")
     section[key] = value
 
 

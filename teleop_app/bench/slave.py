@@ -10,6 +10,10 @@ For each slave hand (``slave_hand.registry``; the DLR-HIT Hand II and the soft p
   compiled slave mapping, the hand's reference step, feedback and telemetry messages);
 - ``node step``: one :meth:`SlaveNode.step` with the mapping at 200 Hz, so its mean is the
   cost of a slave step (physics every step, the mapping every fifth);
+- ``ipc``: the IPC (``slave.controller = "ipc"``) on the DLR hand: its physics-rate torque
+  computation alone (``IpcController.torque_into``, the compiled kernel of
+  mapping/ipc_kernels.py), its per-cycle ``set_goal`` (kinematics, grasp maps, and every
+  ``design_period_s`` the damping design) and the hand's physics step under it;
 - real-time factor (simulated / wall time, and simulated / CPU time of this process, which is
   what one core gives when the machine is shared) of the whole node with the mapping at 200 Hz
   and (DLR hand) at 1 kHz, driven by a slow master motion: ±2 mm and ±2 mm of opening for the
@@ -92,10 +96,27 @@ def _hand(hand: str, n: int, seconds: float) -> dict:
             "physics": physics, "mapping": mapping, "step": step, "rtf": rtf}
 
 
+def _ipc(n: int) -> dict:
+    """The IPC's cases on the DLR hand."""
+    node = SlaveNode(SlaveConfig(controller="ipc"))
+    hand = node.hand
+    controller, sim = hand.controller, hand.sim
+    out = np.zeros(sim.tau_cmd.size)
+    torque = time_call(lambda: controller.torque_into(sim, out), n)
+    goal = hand.goal()
+    set_goal = time_call(lambda: controller.set_goal(goal), n // 3 or 1)
+    physics = time_call(hand.step, n)
+    return {"cases": [{"name": "dlr_hit_ii ipc: torque_into 1 kHz", **torque},
+                      {"name": "dlr_hit_ii ipc: set_goal per cycle", **set_goal},
+                      {"name": "dlr_hit_ii ipc: physics step 1 kHz", **physics}],
+            "torque": torque, "set_goal": set_goal, "physics": physics}
+
+
 def run(quick: bool) -> dict:
     n = 300 if quick else 3000
     seconds = 1.0 if quick else 5.0
     hands = {hand: _hand(hand, n, seconds) for hand in HANDS}
+    ipc = _ipc(n)
     load = os.getloadavg()[0]
     dlr = hands["dlr_hit_ii"]
     rtf_200, cpu_200 = dlr["rtf"][200.0]
@@ -110,7 +131,14 @@ def run(quick: bool) -> dict:
         f"p50 {dlr['mapping']['p50_us']:.0f} µs: {p50[200]:.1f}x at 200 Hz, {p50[1000]:.1f}x "
         "at 1 kHz from the medians (what an unshared core gives)",
     ]
-    out: dict = {"cases": [c for h in hands.values() for c in h["cases"]]}
+    notes.append(
+        f"dlr_hit_ii ipc: torque_into p50 {ipc['torque']['p50_us']:.1f} µs, physics step "
+        f"p50 {ipc['physics']['p50_us']:.0f} µs (joint impedance: "
+        f"{dlr['physics']['p50_us']:.0f} µs), set_goal p50 {ipc['set_goal']['p50_us']:.0f} "
+        "µs per mapping cycle")
+    out: dict = {"cases": [c for h in hands.values() for c in h["cases"]] + ipc["cases"]}
+    out["ipc_torque_p50_us"] = ipc["torque"]["p50_us"]
+    out["ipc_set_goal_p50_us"] = ipc["set_goal"]["p50_us"]
     for hand, h in hands.items():
         wall, cpu = h["rtf"][200.0]
         notes.append(
