@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from slave_hand.config import SlaveConfig
+from slave_hand.controllers import CONTROLLERS
 from slave_hand.hand_plugin import SlaveHandPlugin
 from slave_hand.registry import BUILDERS, build_hand
 
@@ -35,9 +36,11 @@ def test_the_node_knows_only_the_interface_and_the_registry():
     assert not {"mujoco", "slave_hand.hand", "slave_hand.dlr_plugin"} & _imports(NODE)
 
 
-@pytest.mark.parametrize("name", sorted(BUILDERS))
-def test_every_registered_hand_implements_the_interface(name):
-    hand = build_hand(SlaveConfig(hand=name))
+@pytest.mark.parametrize(("name", "controller"), [
+    (hand, controller) for hand in sorted(BUILDERS)
+    for controller, spec in CONTROLLERS.items() if hand in spec.hands])
+def test_every_registered_hand_implements_the_interface(name, controller):
+    hand = build_hand(SlaveConfig(hand=name, controller=controller))
     assert isinstance(hand, SlaveHandPlugin)
     assert hand.name == name and hand.model_file.is_file()
     assert hand.dim in (2, 3)
