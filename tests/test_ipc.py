@@ -184,3 +184,76 @@ def test_internal_force_direction_squeezes_without_a_net_wrench() -> None:
     f = e.reshape(3, 3)
     assert np.all(np.sum(f * -normals, axis=1) > 0.0)  # every finger pushes
     np.testing.assert_allclose(f[0], [-2 * f[1, 0], 0, 0], atol=1e-12)  # thumb vs two
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-4, 0.3, 2.0, np.pi - 1e-4, np.pi - 1e-8])
+def test_the_kernels_rotations_match_pinocchio(angle: float) -> None:
+    from mapping.ipc_kernels import exp3_kernel, log3_kernel
+
+    rng = np.random.default_rng(int(angle * 1e3))
+    axis = rng.normal(size=3)
+    w = angle * axis / np.linalg.norm(axis)
+    R = np.empty((3, 3))
+    exp3_kernel(w[0], w[1], w[2], R)
+    np.testing.assert_allclose(R, pin.exp3(w), atol=1e-12)
+    phi = np.empty(3)
+    log3_kernel(pin.exp3(w), phi)
+    if angle < np.pi - 1e-6:
+        np.testing.assert_allclose(phi, w, atol=1e-7)
+    else:  # at π the axis' sign is free
+        np.testing.assert_allclose(pin.exp3(phi), pin.exp3(w), atol=1e-6)
+
+
+def test_the_step_kernel_is_the_written_out_law() -> None:
+    """One ipc_step_kernel call against the equations in numpy (module doc of
+    mapping/ipc_kernels.py): fingertip forces, the virtual object's step, the torques."""
+    from mapping.ipc_kernels import ipc_step_kernel
+
+    rng = np.random.default_rng(2)
+    nf, n = 3, 9
+    act = np.arange(n, dtype=np.int64) + 2
+    qpos, qvel = rng.normal(size=20), rng.normal(size=20)
+    q0 = qpos[act] + rng.normal(scale=1e-3, size=n)
+    p_f0 = rng.normal(scale=0.03, size=(nf, 3))
+    J = rng.normal(scale=0.05, size=(n, n))
+    r_v = rng.normal(scale=0.02, size=(nf, 3))
+    p_v, v_v, w_v = rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.1, rng.normal(size=3)
+    R_v, R_d = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
+    p_d = rng.normal(size=3) * 0.01
+    o_r, R_r = np.zeros(3), np.eye(3)
+    B, P = rng.normal(size=(n + 6, n + 6)), rng.normal(size=(6, n))
+    f_ff = rng.normal(size=n) * 0.1
+    k_c, k_t, k_r, m_v, i_v, dt = 600.0, 1000.0, 20.0, 0.1, 0.003, 1e-3
+    tau_g = rng.normal(size=15) * 0.01
+    cols = np.arange(n, dtype=np.int64)
+    others = np.arange(n, 15, dtype=np.int64)
+    act_others = others + 3
+    kq, dq, q_ref = np.full(15, 2.0), np.full(15, 0.03), rng.normal(size=15)
+    tau_max = np.full(15, 0.5)
+    # the law, written out
+    p_f = p_f0.reshape(-1) + J @ (qpos[act] - q0)
+    xdot = np.concatenate([v_v, w_v, J @ qvel[act]])
+    damp = B @ xdot
+    rot = r_v @ R_v.T
+    f_f = k_c * (p_v + rot).reshape(-1) - k_c * p_f + damp[:n]
+    f_c = -f_f.reshape(nf, 3)
+    force = f_c.sum(0) + k_t * (p_d - p_v) - damp[n:n + 3]
+    moment = np.cross(rot, f_c).sum(0) + k_r * pin.log3(R_d @ R_v.T) - damp[n + 3:]
+    v_new = v_v + dt / m_v * force
+    w_new = w_v + dt / i_v * moment
+    p_new, R_new = p_v + dt * v_new, pin.exp3(dt * w_new) @ R_v
+    tau = np.empty(15)
+    tau[cols] = J.T @ (f_f + f_ff) + tau_g[cols]
+    tau[others] = kq[others] * (q_ref[others] - qpos[act_others]) - dq[others] * qvel[
+        act_others] + tau_g[others]
+    tau = np.clip(tau, -tau_max, tau_max)
+    out = np.zeros(15)
+    ipc_step_kernel(qpos, qvel, act, q0, p_f0, J, r_v, p_v, v_v, w_v, R_v, o_r, R_r, p_d,
+                    R_d, B, P, f_ff, np.array([k_c, k_t, k_r, m_v, i_v, dt]), tau_g, cols,
+                    others, act_others, kq, dq, q_ref, tau_max, out)
+    np.testing.assert_allclose(out, tau, atol=1e-12)
+    np.testing.assert_allclose(v_v, v_new, atol=1e-12)
+    np.testing.assert_allclose(w_v, w_new, atol=1e-10)
+    np.testing.assert_allclose(p_v, p_new, atol=1e-12)
+    np.testing.assert_allclose(R_v, R_new, atol=1e-10)
+    np.testing.assert_allclose(o_r, dt * (P @ xdot[6:])[:3], atol=1e-12)
