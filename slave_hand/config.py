@@ -32,6 +32,7 @@ import numpy as np
 
 from contract.params import ParamError, check_params, finite_vec3, param
 from slave_hand.hand_specs import ALL_FINGERS, DLR_FINGERS, HANDS
+from slave_hand.object_stiffness_config import ObjectStiffnessConfig
 from slave_hand.pinch_config import PinchConfig
 
 #: The DLR-HIT Hand II's fingers, in hand order.
@@ -161,6 +162,9 @@ class SlaveConfig:
     seed: int = param(0, help="seed of the torque noise and bias draws")
     object: ObjectConfig = param(factory=ObjectConfig, help="the grasped object (dlr_hit_ii)")
     pinch: PinchConfig = param(factory=PinchConfig, help="the pinch's controller (soft_pinch)")
+    object_stiffness: ObjectStiffnessConfig = param(
+        factory=ObjectStiffnessConfig, help="the object stiffness controller (controller = "
+        "object_stiffness, docs/controllers.md)")
 
     def __post_init__(self) -> None:
         # TOML gives lists: store tuples so the config stays hashable (grasp cache key); the
@@ -202,3 +206,4 @@ class SlaveConfig:
                              f"divide the {self.physics_rate_hz:g} Hz physics rate")
         self.object.validate()
         self.pinch.validate()
+        self.object_stiffness.validate()
