@@ -140,22 +140,22 @@ class GripDistribution(NamedTuple):
     """Fingertip forces of R2 paper eq. 13, f_c = G⁺ w + n λ."""
 
     forces: np.ndarray  # (nf, 3) forces the fingertips apply to the object, {N_s}
-    lam: float  # λ used, N: the smallest normal component of the internal forces (n scaled)
+    lam: float  # λ used: the norm of the internal force n λ, N
     lam_min: float  # smallest λ that keeps every normal force ≥ f_grip,min, N
     normal_forces: np.ndarray  # (nf,) ν_iᵀ f_i, the normal (squeezing) force of each fingertip
-    internal: np.ndarray  # (nf, 3) n scaled so that min_i ν_iᵀ n_i = 1 (per newton of λ)
+    internal: np.ndarray  # (nf, 3) the unit internal force n, per fingertip
 
 
 def grip_distribution(G: np.ndarray, w: np.ndarray, n: np.ndarray, normals_in: np.ndarray,
                       grip: float, f_min: float, rtol: float = DEFAULT_RTOL,
                       ) -> GripDistribution:
-    """f_c = G⁺ w + n λ, λ = max(grip, λ_min) (R2 paper eq. 13).
+    """f_c = G⁺ w + n λ, λ = max(√nf grip, λ_min) (R2 paper eq. 13).
 
     G (6, 3 nf) is the grasp matrix about the object centre, w (6,) the wanted object wrench
-    (R2 paper eq. 9), n (3 nf,) the internal forces (:func:`centre_internal_forces`),
+    (R2 paper eq. 9), n (3 nf,) the unit internal force (:func:`centre_internal_forces`),
     ``normals_in`` (nf, 3) the inward unit normals ν_i of the object surface at the contacts.
-    n is scaled so that its smallest normal component is 1 N per unit λ, so ``grip`` is the
-    squeeze of the least-loaded fingertip when w = 0. λ_min = max_i (f_min − ν_iᵀ (G⁺ w)_i) /
+    ``grip`` is the wanted internal force as an RMS per fingertip (‖n λ‖ = √nf grip, the
+    project's grip, slave_hand/torque_control.py). λ_min = max_i (f_min − ν_iᵀ (G⁺ w)_i) /
     ν_iᵀ n_i is the paper's condition that the smallest normal force is at least
     f_grip,min = ``f_min``. Raises ``ValueError`` when n does not press on every fingertip.
     """
@@ -165,15 +165,11 @@ def grip_distribution(G: np.ndarray, w: np.ndarray, n: np.ndarray, normals_in: n
     n_normal = np.einsum("ij,ij->i", n3, nu)
     if (n_normal <= 0.0).any():
         raise ValueError("the internal forces do not press every fingertip onto the object")
-    scale = 1.0 / n_normal.min()
-    n3 = n3 * scale
-    n_normal = n_normal * scale
     f_w = (pinv(np.asarray(G, dtype=float), rtol) @ np.asarray(w, dtype=float)).reshape(nf, 3)
     w_normal = np.einsum("ij,ij->i", f_w, nu)
     lam_min = float(np.max((f_min - w_normal) / n_normal))
-    lam = max(float(grip), lam_min)
-    forces = f_w + lam * n3
-    return GripDistribution(forces, lam, lam_min, w_normal + lam * n_normal, n3)
+    lam = max(float(np.sqrt(nf) * grip), lam_min)
+    return GripDistribution(f_w + lam * n3, lam, lam_min, w_normal + lam * n_normal, n3)
 
 
 def fingertip_setpoints(x: np.ndarray, forces: np.ndarray, K_x: np.ndarray,

@@ -35,11 +35,19 @@ def _ipc(config: SlaveConfig) -> TorqueController:
     return IpcController.of(config)
 
 
+def _object_stiffness(config: SlaveConfig) -> TorqueController:
+    from slave_hand.object_stiffness_controller import ObjectStiffnessController
+
+    return ObjectStiffnessController(config)
+
+
 #: slave.controller -> its spec.
 CONTROLLERS: Mapping[str, ControllerSpec] = MappingProxyType({
     "object_mapping": ControllerSpec(("dlr_hit_ii", "soft_pinch"), None,
                                      "joint-reference steps of the slave mapping"),
     "ipc": ControllerSpec(("dlr_hit_ii",), _ipc, "Intrinsically Passive Controller"),
+    "object_stiffness": ControllerSpec(("dlr_hit_ii",), _object_stiffness,
+                                       "object stiffness with a minimum grip (R2 paper)"),
 })
 
 

@@ -28,7 +28,7 @@ class ObjectStiffnessConfig:
                                help="fingertip Cartesian stiffness K_x (R2 paper eqs. 4, 14)")
     damping: float = param(3.0, unit="N·s/m", range=(0.0, None), key=True,
                            help="fingertip Cartesian damping D_x of the low level")
-    f_grip_min: float = param(0.5, unit="N", range=(0.0, 10.0), key=True,
+    f_grip_min: float = param(0.4, unit="N", range=(0.0, 10.0), key=True,
                               help="minimum normal force of every fingertip (R2 paper eq. 13)")
     grip_margin: float = param(0.3, unit="N", range=(0.0, 5.0), key=True, help=(
         "the designed normal forces stay f_grip_min + grip_margin or more: eq. 13 is "

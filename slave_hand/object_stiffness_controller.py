@@ -12,8 +12,9 @@ A :class:`~slave_hand.torque_control.TorqueController` with the R2 paper's two-r
 - **low level** (:meth:`ObjectStiffnessController.torque_into`, once per physics period; the
   paper's 500 Hz finger loop): fingertip Cartesian stiffness towards x_d with Cartesian
   damping, τ = Jᵀ (K_x (x_d − x) − D_x ẋ) (R2 paper eqs. 4–5), plus the joint-limit repelling
-  torques (R2 paper eq. 8), plus the gravity torques Cᵀ g(q) of the controller's own Pinocchio
-  model, saturated at τ_max. Fingers that do not grasp are held at their start joints.
+  torques (R2 paper eq. 8), plus the gravity torques Cᵀ g(q) of the hand's Pinocchio model
+  (``hand.tau_gravity``, refreshed by the hand before each step), saturated at τ_max.
+  Fingers that do not grasp are held at their start joints.
 
 The DLR-HIT Hand II finger has three actuated joints for the three fingertip coordinates (the
 distal joint is coupled 1:1 to the medial one), so eq. 5 applies as it stands: the paper's
@@ -44,7 +45,7 @@ from slave_hand.config import FINGERS, SlaveConfig
 from slave_hand.contacts import ContactReader
 from slave_hand.hand import SlaveHand
 from slave_hand.kinematics import point_jacobian_kernel
-from slave_hand.model import OBJECT_BODY, coupled_torque_kernel
+from slave_hand.model import OBJECT_BODY
 from slave_hand.torque_control import HeldGrasp, ObjectGoal
 
 
@@ -75,14 +76,12 @@ def low_level_kernel(
     x: np.ndarray, J_act: np.ndarray, x_d: np.ndarray, finger_cols: np.ndarray,
     k_x: float, d_x: float, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray,
     idle: np.ndarray, q_hold: np.ndarray, idle_kq: float, idle_dq: float,
-    q_min: np.ndarray, q_max: np.ndarray, k_lim: float, delta: float, C: np.ndarray,
-    g_full: np.ndarray, tau_max: np.ndarray, tau_gravity: np.ndarray, tau_limit: np.ndarray,
-    out: np.ndarray,
+    q_min: np.ndarray, q_max: np.ndarray, k_lim: float, delta: float,
+    tau_max: np.ndarray, tau_gravity: np.ndarray, tau_limit: np.ndarray, out: np.ndarray,
 ) -> None:
-    """out = sat(Jᵀ (k_x (x_d − x) − d_x J q̇) + τ_lim + Cᵀ g) for the grasping fingers and
-    sat(k_q (q_hold − q) − d_q q̇ + τ_lim + Cᵀ g) for the idle ones (R2 paper eqs. 5, 8);
-    τ_g = Cᵀ g into ``tau_gravity``, the repelling torques into ``tau_limit``."""
-    coupled_torque_kernel(C, g_full, tau_gravity)
+    """out = sat(Jᵀ (k_x (x_d − x) − d_x J q̇) + τ_lim + τ_g) for the grasping fingers and
+    sat(k_q (q_hold − q) − d_q q̇ + τ_lim + τ_g) for the idle ones (R2 paper eqs. 5, 8), with
+    the gravity torques τ_g = Cᵀ g(q); the repelling torques into ``tau_limit``."""
     for j in range(out.size):
         q = qpos[act[j]]
         lo, hi = q_min[j] + delta, q_max[j] - delta
@@ -143,7 +142,6 @@ class ObjectStiffnessController:
                              "object pose is fitted to the fingertips)")
         self._model = hand.kin.model
         self._data = self._model.createData()  # own data: the hand's kin is not disturbed
-        self._C = np.ascontiguousarray(index.C)
         self._C_finger = np.ascontiguousarray(index.C[:4, :3])
         self._first = np.array([int(index.full(f)[0]) for f in fingers], dtype=np.int64)
         self._distal = [index.distal_joint[f] for f in fingers]
@@ -160,7 +158,6 @@ class ObjectStiffnessController:
         self.J_act = np.zeros((nf, 3, 3))
         self.x_d = np.zeros((nf, 3))
         self.tau_limit = np.zeros(self._act.size)
-        self._g = self._data.g
         self._p_local = np.zeros((nf, 3))
 
         points = np.asarray(grasp.points_Ns, dtype=float)
@@ -224,10 +221,8 @@ class ObjectStiffnessController:
     # --- low level --------------------------------------------------------------------
 
     def _kinematics(self, hand: SlaveHand) -> None:
-        """Pinocchio at the measured joints: Jacobians, distal poses, gravity; fingertips."""
-        q_full = hand.q_full
-        pin.computeJointJacobians(self._model, self._data, q_full)
-        pin.computeGeneralizedGravity(self._model, self._data, q_full)
+        """Pinocchio at the measured joints: Jacobians and distal poses; the fingertips."""
+        pin.computeJointJacobians(self._model, self._data, hand.q_full)
         oMi = self._data.oMi
         for k, j in enumerate(self._distal):
             self._distal_T[k] = oMi[j].homogeneous
@@ -235,8 +230,9 @@ class ObjectStiffnessController:
                          self._p_local, self.x, self.J_act)
 
     def torque_into(self, hand: SlaveHand, out: np.ndarray) -> None:
-        """The low level (module doc) into ``out`` (15,); writes ``hand.tau_gravity`` (what the
-        torque sensors subtract) and runs the object level itself when no goal came for one
+        """The low level (module doc) into ``out`` (15,), with the gravity torques
+        ``hand.tau_gravity`` the hand refreshed from its Pinocchio model for this step
+        (slave_hand/torque_control.py); runs the object level itself when no goal came for one
         mapping cycle."""
         self._kinematics(hand)
         self._since_goal += 1
@@ -246,8 +242,8 @@ class ObjectStiffnessController:
         low_level_kernel(self.x, self.J_act, self.x_d, self._finger_cols, cfg.k_fingertip,
                          cfg.damping, hand.d.qpos, hand.d.qvel, self._act, self._idle,
                          self._q_hold, cfg.idle_kq, cfg.idle_dq, self._q_min, self._q_max,
-                         cfg.k_limit, cfg.limit_zone, self._C, self._g, self._tau_max,
-                         hand.tau_gravity, self.tau_limit, out)
+                         cfg.k_limit, cfg.limit_zone, self._tau_max, hand.tau_gravity,
+                         self.tau_limit, out)
 
     def stiffness(self) -> np.ndarray:
         """K_obj (6, 6), the designed object stiffness (R2 paper eq. 9)."""
@@ -273,5 +269,4 @@ def _warm_up() -> None:
     low_level_kernel(x, J, np.zeros((nf, 3)), np.arange(9, dtype=np.int64).reshape(3, 3), 1.0,
                      0.0, np.zeros(27), np.zeros(26), np.arange(n, dtype=np.int64),
                      np.zeros(n, dtype=np.bool_), np.zeros(n), 1.0, 0.0, np.zeros(n),
-                     np.ones(n), 1.0, 0.1, np.zeros((20, n)), np.zeros(20), np.ones(n),
-                     np.zeros(n), np.zeros(n), np.zeros(n))
+                     np.ones(n), 1.0, 0.1, np.ones(n), np.zeros(n), np.zeros(n), np.zeros(n))

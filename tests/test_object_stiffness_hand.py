@@ -1,10 +1,11 @@
 """The object stiffness controller on the simulated DLR-HIT Hand II holding the 3 cm cube.
 
-Each test starts from the settled grasp (slave_hand.grasp_acquisition.settled_grasp), hands
-it to :class:`ObjectStiffnessController` and runs the two rates by hand: ``set_goal`` once
-per slave mapping cycle (5 physics steps at 200 Hz), ``torque_into`` into ``d.ctrl`` and
-``mujoco.mj_step`` every physics step. The grip is MuJoCo's: the normal force of each pad on
-the cube, from the contact solver.
+Each test builds the hand as the slave node does for ``slave.controller = "object_stiffness"``
+(slave_hand.registry: the DLR hand under a torque controller), acquires the settled grasp, and
+runs the two rates: ``set_goal`` once per slave mapping cycle (5 physics steps at 200 Hz), the
+hand's physics step (the controller's ``torque_into`` into ``d.ctrl``, ``mj_step``) every
+millisecond. The grip is MuJoCo's: the normal force of each pad on the cube, from the contact
+solver.
 """
 
 from __future__ import annotations
@@ -19,20 +20,14 @@ from scipy.spatial.transform import Rotation
 
 from slave_hand.config import SlaveConfig
 from slave_hand.contacts import ContactReader
-from slave_hand.grasp_acquisition import settled_grasp
-from slave_hand.hand import SlaveHand
-from slave_hand.model import OBJECT_BODY, shared_hand
+from slave_hand.model import OBJECT_BODY
 from slave_hand.object_stiffness_controller import ObjectStiffnessController
-from slave_hand.torque_control import HeldGrasp, ObjectGoal, TorqueController
+from slave_hand.registry import build_hand
+from slave_hand.torque_control import ObjectGoal, TorqueController
 
-CONFIG = SlaveConfig()
+CONFIG = SlaveConfig(controller="object_stiffness")
 OS = CONFIG.object_stiffness
 THUMB_PROXIMAL = 1  # actuated column of the thumb's proximal flexion
-
-
-@pytest.fixture(scope="module")
-def hand() -> SlaveHand:
-    return SlaveHand(shared_hand(CONFIG.object, 1.0 / CONFIG.physics_rate_hz), CONFIG)
 
 
 class Run(NamedTuple):
@@ -42,19 +37,19 @@ class Run(NamedTuple):
 
 
 class Bench:
-    """The settled grasp under a fresh controller; :meth:`run` steps both rates."""
+    """The settled grasp taken over by the controller; :meth:`run` steps both rates."""
 
-    def __init__(self, hand: SlaveHand, config: SlaveConfig = CONFIG) -> None:
-        settled_grasp(hand, CONFIG)
-        self.hand = hand
-        self.reader = ContactReader(hand.m, hand.hand.index, CONFIG.fingers)
+    def __init__(self, config: SlaveConfig = CONFIG) -> None:
+        self.plugin = plugin = build_hand(config)
+        plugin.acquire()
+        self.hand = hand = plugin.sim
+        self.ctl = plugin.controller
+        assert isinstance(self.ctl, ObjectStiffnessController)
+        assert hand.torque_controller is self.ctl
+        self.reader = ContactReader(hand.m, hand.hand.index, config.fingers)
         self.reader.read(hand.d)
         self.pose0 = hand.palm_T_object
-        grip0 = float(self.normal_forces().min())
-        self.held = HeldGrasp(CONFIG.fingers, self.reader.point.copy(), self.pose0, grip0)
-        self.ctl = ObjectStiffnessController(config)
-        self.ctl.start(hand, self.held)
-        self.goal = ObjectGoal(self.pose0.copy(), grip0)
+        self.goal = self.start_goal = self.ctl.goal
         self.body = mujoco.mj_name2id(hand.m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
         self.decimation = config.mapping_decimation
 
@@ -69,9 +64,9 @@ class Bench:
         for k in range(steps):
             if k % self.decimation == 0:
                 ctl.set_goal(self.goal)
-            ctl.torque_into(hand, hand.tau_cmd)
-            q[k], tau_limit[k] = hand.q_act, ctl.tau_limit  # what the torques were made of
-            mujoco.mj_step(hand.m, hand.d)
+            q[k] = hand.q_act
+            hand.step()  # the controller's torques, then mj_step
+            tau_limit[k] = ctl.tau_limit  # made of q[k]
             self.reader.read(hand.d)
             grip[k] = self.normal_forces().min()
         return Run(grip, q, tau_limit)
@@ -91,23 +86,25 @@ def _rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (Ra * Rb.inv()).as_rotvec()
 
 
-def test_it_is_a_torque_controller(hand):
-    bench = Bench(hand)
+def test_it_is_a_torque_controller():
+    bench = Bench()
+    hand = bench.hand
     assert isinstance(bench.ctl, TorqueController)
     np.testing.assert_allclose(np.diag(bench.ctl.stiffness()),
                                [OS.k_translation] * 3 + [OS.k_rotation] * 3)
     # taking over moves nothing: the start grip is kept, the cube stays where it was
     run = bench.run(300)
     assert np.linalg.norm(hand.palm_T_object[:3] - bench.pose0[:3]) < 5e-5
-    assert run.grip.min() > 0.95 * bench.held.grip_n
+    assert run.grip.min() > 0.95 * run.grip[0]
 
 
-def test_grip_stays_above_the_minimum_while_moved_and_pushed(hand):
-    """R2 paper eq. 13: with the grip goal at f_grip,min the least-loaded fingertip is held at
-    the designed floor f_grip,min + grip_margin, and moving the cube (3 mm steps, 3° turns) or
+def test_grip_stays_above_the_minimum_while_moved_and_pushed():
+    """R2 paper eq. 13: with a grip goal of 0 the least-loaded fingertip is held at the
+    designed floor f_grip,min + grip_margin, and moving the cube (3 mm steps, 3° turns) or
     pushing it (0.3 N, 3 mN·m) never lets any pad's normal force drop below f_grip,min; the
     cube follows and stays grasped."""
-    bench = Bench(hand)
+    bench = Bench()
+    hand = bench.hand
     f_min = OS.f_grip_min
     deg3 = np.radians(3.0)
     none = (0.0, 0.0, 0.0)
@@ -117,12 +114,12 @@ def test_grip_stays_above_the_minimum_while_moved_and_pushed(hand):
              ((0.002, 0.002, -0.002), (deg3, deg3, 0.0))]
     least = []
     for dx, rotvec in steps:
-        bench.goal = bench.moved(dx, rotvec, f_min)
+        bench.goal = bench.moved(dx, rotvec, 0.0)
         least.append(bench.run(300).grip.min())
         goal = bench.goal.palm_T_object
         assert np.linalg.norm(hand.palm_T_object[:3] - goal[:3]) < 0.5e-3
         assert np.linalg.norm(_rotvec(hand.palm_T_object, goal)) < np.radians(1.0)
-    bench.goal = bench.moved((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), f_min)
+    bench.goal = bench.moved((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
     for wrench in ([0.3, 0, 0, 0, 0, 0], [0, -0.3, 0, 0, 0, 0], [0, 0, -0.3, 0, 0, 0],
                    [0, 0, 0, 0.003, 0, 0], [0, 0, 0, 0, 0, -0.003]):
         least.append(bench.run(300, np.array(wrench, dtype=float)).grip.min())
@@ -132,35 +129,36 @@ def test_grip_stays_above_the_minimum_while_moved_and_pushed(hand):
     assert bench.ctl.last.lam == pytest.approx(bench.ctl.last.lam_min)  # eq. 13 is what acts
 
 
-def test_repelling_torques_keep_a_joint_off_its_limit(hand):
+def test_repelling_torques_keep_a_joint_off_its_limit():
     """R2 paper eq. 8: a goal 10 mm up drives the thumb's proximal flexion (0.15 rad at the
     grasp) towards its 0 rad stop. Without repulsion it lands on the stop; with it the torque
     grows as the joint enters the 0.1 rad zone and holds it off the stop, the cube grasped."""
     up = (0.0, 0.0, 0.010)
     free = dataclasses.replace(CONFIG, object_stiffness=dataclasses.replace(OS, k_limit=0.0))
-    bench = Bench(hand, free)
-    bench.goal = bench.moved(up, (0.0, 0.0, 0.0), bench.held.grip_n)
+    bench = Bench(free)
+    bench.goal = bench.moved(up, (0.0, 0.0, 0.0), bench.start_goal.grip_n)
     unguarded = bench.run(1500)
     assert unguarded.q[:, THUMB_PROXIMAL].min() < 0.005  # on the stop
 
-    bench = Bench(hand)
-    bench.goal = bench.moved(up, (0.0, 0.0, 0.0), bench.held.grip_n)
+    bench = Bench()
+    bench.goal = bench.moved(up, (0.0, 0.0, 0.0), bench.start_goal.grip_n)
     run = bench.run(1500)
     q, tau = run.q[:, THUMB_PROXIMAL], run.tau_limit[:, THUMB_PROXIMAL]
     assert q.min() > 0.05  # off the stop by more than half the zone
-    assert run.grip.min() > 0.5 * bench.held.grip_n  # still grasped
+    assert run.grip.min() > OS.f_grip_min  # still grasped
     inside = q < OS.limit_zone
     assert inside.any() and (tau[~inside] == 0.0).all()
     order = np.argsort(q[inside])[::-1]  # from the zone's edge towards the stop
     assert np.all(np.diff(tau[inside][order]) >= 0.0) and tau[inside].max() > 0.05
 
 
-def test_measured_object_stiffness_matches_the_design(hand):
+def test_measured_object_stiffness_matches_the_design():
     """Push the held cube with 0.3 N along x, y, z of {N_s} and 3 mN·m about them; the static
     displacement from the unloaded hold gives the stiffness. The controller's own pose
     estimate (the fingertips) sees K_obj within 2 %; the cube itself within 20 % (the pads
     roll on the cube, so the fingertip-fitted pose and the cube's differ a little)."""
-    bench = Bench(hand)
+    bench = Bench()
+    hand = bench.hand
     bench.run(500)
     base, base_est = hand.palm_T_object, bench.ctl.palm_T_estimate.copy()
     design = np.diag(bench.ctl.stiffness())

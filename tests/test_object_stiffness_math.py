@@ -143,8 +143,8 @@ def test_grip_distribution_gives_the_wrench_and_the_minimum_grip(seed, grip, f_m
     np.testing.assert_allclose(G @ d.forces.reshape(-1), w, atol=1e-9)
     np.testing.assert_allclose(np.einsum("ij,ij->i", d.forces, normals), d.normal_forces)
     assert d.normal_forces.min() >= f_min - 1e-9
-    assert d.lam == pytest.approx(max(grip, d.lam_min))
-    np.testing.assert_allclose(np.einsum("ij,ij->i", d.internal, normals).min(), 1.0)
+    assert d.lam == pytest.approx(max(np.sqrt(3.0) * grip, d.lam_min))
+    np.testing.assert_allclose(np.linalg.norm(d.internal), 1.0)
 
     def least_normal(lam: float) -> float:
         return float(np.einsum("ij,ij->i", d.forces + (lam - d.lam) * d.internal,
@@ -155,8 +155,10 @@ def test_grip_distribution_gives_the_wrench_and_the_minimum_grip(seed, grip, f_m
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if least_normal(mid) >= f_min else (mid, hi)
     assert d.lam_min == pytest.approx(hi, abs=1e-9)
-    if grip > d.lam_min:  # the grip asks more than the minimum: the least-loaded tip has more
+    if np.sqrt(3.0) * grip > d.lam_min:  # the grip asks more: the least-loaded tip has more
         assert d.normal_forces.min() > f_min
+        internal = d.lam * d.internal  # the internal part is the asked grip, RMS per tip
+        assert np.sqrt(np.mean(np.sum(internal**2, axis=1))) == pytest.approx(grip)
 
 
 def test_setpoints_realise_the_force_and_stop_at_the_centre():
