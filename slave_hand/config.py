@@ -174,8 +174,8 @@ class SlaveConfig:
     pinch: PinchConfig = param(factory=PinchConfig, help="the pinch's controller (soft_pinch)")
     ipc: IpcConfig = param(factory=IpcConfig, help="the IPC (controller = \"ipc\")")
     object_stiffness: ObjectStiffnessConfig = param(
-        factory=ObjectStiffnessConfig, help="the object stiffness controller (controller = "
-        "object_stiffness, docs/controllers.md)")
+        factory=ObjectStiffnessConfig, key=True, help="the object stiffness controller "
+        "(controller = object_stiffness, docs/controllers.md)")
 
     def __post_init__(self) -> None:
         # TOML gives lists: store tuples so the config stays hashable (grasp cache key); the

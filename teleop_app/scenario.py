@@ -270,7 +270,14 @@ def _apply_override(raw: dict[str, Any], item: str, path: Path) -> None:
     section = raw.setdefault(table, {})
     if not isinstance(section, dict):
         raise InputError(f"{path}: {table}: is not a table")
-    section[key] = value
+    *parents, leaf = key.split(".")  # a key of a nested table: slave.object_stiffness.k_t
+    where = table
+    for name in parents:
+        where = f"{where}.{name}"
+        section = section.setdefault(name, {})
+        if not isinstance(section, dict):
+            raise InputError(f"{path}: {where}: is not a table")
+    section[leaf] = value
 
 
 def _fail(path: Path, where: str, reason: str) -> InputError:
@@ -431,10 +438,24 @@ def schema_markdown() -> str:
     lines = ["| key | type | default | unit | allowed | meaning |", "|---|---|---|---|---|---|"]
     for keys in SCHEMA.values():
         for key in keys.values():
-            default = "—" if key.default is None else f"`{_toml_value(key.default)}`"
-            lines.append(f"| `{key.path}` | {_type_text(key.type)} | {default} | "
-                         f"{key.param.unit} | {_allowed_text(key)} | {key.param.help} |")
+            if dataclasses.is_dataclass(key.type):  # a nested table: one row per field
+                hints = typing.get_type_hints(key.type)
+                lines.extend(_row(f"{key.path}.{f.name}", hints[f.name], getattr(key.default,
+                             f.name), p.unit, p.choices or p.range_text(), p.help)
+                             for f, p in params(key.type))
+                continue
+            lines.append(_row(key.path, key.type, key.default, key.param.unit,
+                              _allowed_text(key), key.param.help))
     return "\n".join(lines) + "\n"
+
+
+def _row(path: str, tp: Any, default: Any, unit: str, allowed: str | tuple[str, ...],
+         help: str) -> str:
+    """One row of the key table."""
+    if isinstance(allowed, tuple):
+        allowed = " \\| ".join(f'"{c}"' for c in allowed)
+    shown = "—" if default is None else f"`{_toml_value(default)}`"
+    return f"| `{path}` | {_type_text(tp)} | {shown} | {unit} | {allowed} | {help} |"
 
 
 def _toml_value(value: Any) -> str:

@@ -272,7 +272,7 @@ def test_an_unwired_default_passivity_mode_is_never_a_silent_fallback(tmp_path):
 #: The keys users script against: renaming one breaks their files and summary.json readers.
 STABLE_KEYS = {
     "scenario": {"name", "duration_s", "seed"},
-    "slave": {"hand", "fingers", "controller", "rate_hz", "grip_force_n",
+    "slave": {"hand", "fingers", "controller", "rate_hz", "grip_force_n", "object_stiffness",
               "squeeze_gain_n_per_m", "motion_scale", "rotation_scale", "torque_noise_nm"},
     "object": {"shape", "size_m", "mass_kg", "friction"},
     "master": {"rate_hz", "internal_forces", "virtual_walls", "force_scale", "max_force_n",
