@@ -172,10 +172,14 @@ class SlaveConfig:
     seed: int = param(0, help="seed of the torque noise and bias draws")
     object: ObjectConfig = param(factory=ObjectConfig, help="the grasped object (dlr_hit_ii)")
     pinch: PinchConfig = param(factory=PinchConfig, help="the pinch's controller (soft_pinch)")
-    ipc: IpcConfig = param(factory=IpcConfig, help="the IPC (controller = \"ipc\")")
+    ipc: IpcConfig = param(factory=IpcConfig, key=True, help=(
+        "the IPC's springs, damping and ranges (controller = \"ipc\"; a [slave.ipc] table, "
+        "--set slave.ipc.xi=1; docs/controllers.md)"))
     object_stiffness: ObjectStiffnessConfig = param(
-        factory=ObjectStiffnessConfig, key=True, help="the object stiffness controller "
-        "(controller = object_stiffness, docs/controllers.md)")
+        factory=ObjectStiffnessConfig, key=True, help=(
+            "the object stiffness controller's stiffnesses, grip and joint-limit repulsion "
+            "(controller = \"object_stiffness\"; a [slave.object_stiffness] table, --set "
+            "slave.object_stiffness.k_translation=500; docs/controllers.md)"))
 
     def __post_init__(self) -> None:
         # TOML gives lists: store tuples so the config stays hashable (grasp cache key); the

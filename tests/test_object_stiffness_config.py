@@ -7,7 +7,9 @@ from pathlib import Path
 import pytest
 
 from contract.errors import InputError
-from slave_hand.controllers import CONTROLLERS
+from slave_hand.config import SlaveConfig
+from slave_hand.controllers import CONTROLLERS, build_controller, is_torque_controller
+from slave_hand.object_stiffness_controller import ObjectStiffnessController
 from teleop_app.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -15,8 +17,10 @@ RIGID = ROOT / "scenarios" / "rigid_motion.toml"
 
 
 def test_the_controller_is_registered_for_the_dlr_hand():
-    spec = CONTROLLERS["object_stiffness"]
-    assert spec.hands == ("dlr_hit_ii",) and spec.build is not None
+    assert CONTROLLERS["object_stiffness"].hands == ("dlr_hit_ii",)
+    assert is_torque_controller("object_stiffness")
+    built = build_controller(SlaveConfig(controller="object_stiffness"))
+    assert isinstance(built, ObjectStiffnessController) and built.name == "object_stiffness"
 
 
 def test_keys_are_set_from_the_command_line_and_from_a_table(tmp_path):
