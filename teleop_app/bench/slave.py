@@ -14,6 +14,8 @@ For each slave hand (``slave_hand.registry``; the DLR-HIT Hand II and the soft p
   computation alone (``IpcController.torque_into``, the compiled kernel of
   mapping/ipc_kernels.py), its per-cycle ``set_goal`` (kinematics, grasp maps, and every
   ``design_period_s`` the damping design) and the hand's physics step under it;
+- ``object_stiffness``: the same three cases for the R2 paper's object stiffness controller
+  (``slave.controller = "object_stiffness"``: its compiled low level, its object level);
 - real-time factor (simulated / wall time, and simulated / CPU time of this process, which is
   what one core gives when the machine is shared) of the whole node with the mapping at 200 Hz
   and (DLR hand) at 1 kHz, driven by a slow master motion: ±2 mm and ±2 mm of opening for the
@@ -96,9 +98,9 @@ def _hand(hand: str, n: int, seconds: float) -> dict:
             "physics": physics, "mapping": mapping, "step": step, "rtf": rtf}
 
 
-def _ipc(n: int) -> dict:
-    """The IPC's cases on the DLR hand."""
-    node = SlaveNode(SlaveConfig(controller="ipc"))
+def _torque_controller(name: str, n: int) -> dict:
+    """A torque controller's cases on the DLR hand (``slave.controller = name``)."""
+    node = SlaveNode(SlaveConfig(controller=name))
     hand = node.hand
     controller, sim = hand.controller, hand.sim
     out = np.zeros(sim.tau_cmd.size)
@@ -106,9 +108,9 @@ def _ipc(n: int) -> dict:
     goal = hand.goal()
     set_goal = time_call(lambda: controller.set_goal(goal), n // 3 or 1)
     physics = time_call(hand.step, n)
-    return {"cases": [{"name": "dlr_hit_ii ipc: torque_into 1 kHz", **torque},
-                      {"name": "dlr_hit_ii ipc: set_goal per cycle", **set_goal},
-                      {"name": "dlr_hit_ii ipc: physics step 1 kHz", **physics}],
+    return {"cases": [{"name": f"dlr_hit_ii {name}: torque_into 1 kHz", **torque},
+                      {"name": f"dlr_hit_ii {name}: set_goal per cycle", **set_goal},
+                      {"name": f"dlr_hit_ii {name}: physics step 1 kHz", **physics}],
             "torque": torque, "set_goal": set_goal, "physics": physics}
 
 
@@ -116,7 +118,8 @@ def run(quick: bool) -> dict:
     n = 300 if quick else 3000
     seconds = 1.0 if quick else 5.0
     hands = {hand: _hand(hand, n, seconds) for hand in HANDS}
-    ipc = _ipc(n)
+    ipc = _torque_controller("ipc", n)
+    stiffness = _torque_controller("object_stiffness", n)
     load = os.getloadavg()[0]
     dlr = hands["dlr_hit_ii"]
     rtf_200, cpu_200 = dlr["rtf"][200.0]
@@ -136,9 +139,16 @@ def run(quick: bool) -> dict:
         f"p50 {ipc['physics']['p50_us']:.0f} µs (joint impedance: "
         f"{dlr['physics']['p50_us']:.0f} µs), set_goal p50 {ipc['set_goal']['p50_us']:.0f} "
         "µs per mapping cycle")
-    out: dict = {"cases": [c for h in hands.values() for c in h["cases"]] + ipc["cases"]}
+    notes.append(
+        f"dlr_hit_ii object_stiffness: torque_into p50 {stiffness['torque']['p50_us']:.1f} µs, "
+        f"physics step p50 {stiffness['physics']['p50_us']:.0f} µs, set_goal p50 "
+        f"{stiffness['set_goal']['p50_us']:.0f} µs per mapping cycle")
+    out: dict = {"cases": [c for h in hands.values() for c in h["cases"]] + ipc["cases"]
+                 + stiffness["cases"]}
     out["ipc_torque_p50_us"] = ipc["torque"]["p50_us"]
     out["ipc_set_goal_p50_us"] = ipc["set_goal"]["p50_us"]
+    out["object_stiffness_torque_p50_us"] = stiffness["torque"]["p50_us"]
+    out["object_stiffness_set_goal_p50_us"] = stiffness["set_goal"]["p50_us"]
     for hand, h in hands.items():
         wall, cpu = h["rtf"][200.0]
         notes.append(
