@@ -34,6 +34,7 @@ from contract.params import ParamError, check_params, finite_vec3, param
 from slave_hand.controllers import CONTROLLERS, hand_rule
 from slave_hand.hand_specs import ALL_FINGERS, DLR_FINGERS, HANDS
 from slave_hand.ipc_config import IpcConfig
+from slave_hand.object_stiffness_config import ObjectStiffnessConfig
 from slave_hand.pinch_config import PinchConfig
 
 #: The DLR-HIT Hand II's fingers, in hand order.
@@ -174,6 +175,11 @@ class SlaveConfig:
     ipc: IpcConfig = param(factory=IpcConfig, key=True, help=(
         "the IPC's springs, damping and ranges (controller = \"ipc\"; a [slave.ipc] table, "
         "--set slave.ipc.xi=1; docs/controllers.md)"))
+    object_stiffness: ObjectStiffnessConfig = param(
+        factory=ObjectStiffnessConfig, key=True, help=(
+            "the object stiffness controller's stiffnesses, grip and joint-limit repulsion "
+            "(controller = \"object_stiffness\"; a [slave.object_stiffness] table, --set "
+            "slave.object_stiffness.k_translation=500; docs/controllers.md)"))
 
     def __post_init__(self) -> None:
         # TOML gives lists: store tuples so the config stays hashable (grasp cache key); the
@@ -215,4 +221,5 @@ class SlaveConfig:
                              f"divide the {self.physics_rate_hz:g} Hz physics rate")
         self.object.validate()
         self.pinch.validate()
+        self.object_stiffness.validate()
         self.ipc.validate()

@@ -33,6 +33,9 @@ CONTROLLERS: Mapping[str, ControllerSpec] = MappingProxyType({
                                      "joint-reference steps of the slave mapping"),
     "ipc": ControllerSpec(("dlr_hit_ii",), "slave_hand.ipc_controller:IpcController.of",
                           "Intrinsically Passive Controller"),
+    "object_stiffness": ControllerSpec(
+        ("dlr_hit_ii",), "slave_hand.object_stiffness_controller:ObjectStiffnessController",
+        "object stiffness with a minimum grip (R2 paper)"),
 })
 
 

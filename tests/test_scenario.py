@@ -274,7 +274,7 @@ STABLE_KEYS = {
     "scenario": {"name", "duration_s", "seed"},
     "slave": {"hand", "fingers", "controller", "rate_hz", "grip_force_n",
               "squeeze_gain_n_per_m", "motion_scale", "rotation_scale", "torque_noise_nm",
-              "ipc"},
+              "ipc", "object_stiffness"},
     "object": {"shape", "size_m", "mass_kg", "friction"},
     "master": {"rate_hz", "internal_forces", "virtual_walls", "force_scale", "max_force_n",
                "wrench_cutoff_hz"},
