@@ -16,8 +16,8 @@ then takes it over where it is.
 - **Passivity port**: a spring between r and the measured x (the object's position and
   rotation vector from the start, MuJoCo's object pose; the grip of the measured contact
   forces along the controller's internal-force direction) with the controller's designed
-  stiffness: the diagonal of K_eff (``stiffness()``) for the pose, N/k_c for the grip
-  (N coupling springs, each deflected by Δg/k_c by a grip error Δg).
+  stiffness: the diagonal of ``stiffness()`` for the pose, ``grip_compliance()`` for the grip
+  (IPC: n/k_c, n coupling springs sharing the internal force of a grip error Δg).
 - **Sensing**: the joint torque sensors still read the drive torques minus gravity, so the
   backward map's λ = (Jᵀ)# τ (telemanipulation eq. 12) is unchanged.
 - **Telemetry**: q as measured; q_ref the joint references of the non-grasping fingers
@@ -65,9 +65,7 @@ class DlrTorqueHand(DlrHitHand):
         self._squeeze_gain = float(config.k_if) if config.internal_forces else 0.0
         self._grip_range = tuple(float(v) for v in ipc.grip_range)
         self._travel, self._tilt = float(ipc.travel), float(ipc.tilt)
-        n = len(self.fingers)
-        self._grip_stiffness = n / float(ipc.k_c)
-        self._e = np.zeros(3 * n)
+        self._e = np.zeros(3 * len(self.fingers))
 
     def acquire(self) -> None:
         sim = self.sim
@@ -111,7 +109,8 @@ class DlrTorqueHand(DlrHitHand):
         pose = self.object_pose()
         measured = np.concatenate([pose[:3], pin.log3(_rotation(pose[3:]) @ self._R0.T),
                                    [self.measured_grip()]])
-        k = np.concatenate([np.diag(self.controller.stiffness()), [self._grip_stiffness]])
+        k = np.concatenate([np.diag(self.controller.stiffness()),
+                            [self.controller.grip_compliance()]])
         return Port(self._reference(), measured, k, None, self.lower, self.upper)
 
     def apply(self, step: np.ndarray) -> None:

@@ -200,6 +200,11 @@ class IpcController:
     def stiffness(self) -> np.ndarray:
         return self.K_eff
 
+    def grip_compliance(self) -> float:
+        """n / k_c: the grip g puts g √n along the unit internal-force direction, spread over
+        the n coupling springs k_c (energy ½ n g² / k_c)."""
+        return self.K_c.shape[0] / 3 / self._k_c
+
     # --- the low level --------------------------------------------------------------------
 
     def torque_into(self, hand: SlaveHand, out: np.ndarray) -> None:

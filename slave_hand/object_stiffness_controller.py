@@ -249,6 +249,11 @@ class ObjectStiffnessController:
         """K_obj (6, 6), the designed object stiffness (R2 paper eq. 9)."""
         return self.K_obj.copy()
 
+    def grip_compliance(self) -> float:
+        """n / k_x: the grip's internal forces are set-point offsets of the n fingertip springs
+        K_x (R2 paper eq. 14), energy ½ n g² / k_x."""
+        return len(self.fingers) / float(self.K_x[0, 0])
+
 
 def _rotation(pose: np.ndarray) -> np.ndarray:
     """R (3, 3) of a pose [x y z qw qx qy qz]."""

@@ -78,3 +78,8 @@ class TorqueController(Protocol):
         """(6, 6) designed object stiffness at the current grasp ([N/m, N·m/rad] blocks),
         for the passivity port and the docs."""
         ...
+
+    def grip_compliance(self) -> float:
+        """c (m/N): a grip error Δg stores ½ c Δg² in the controller's springs (the grip
+        axis of the passivity port)."""
+        ...

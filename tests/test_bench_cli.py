@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from contract.errors import ExitCode
 from teleop_app.cli import main
 
@@ -42,7 +44,8 @@ def test_bench_transparency_on_one_cell_writes_finite_metrics(tmp_path, capsys, 
     assert section["grid"]["modes"] == ["tanks"] and section["grid"]["delays_ms"] == [0.0]
     assert list(section["grid"]["motions"]) == ["squeeze"]
     (cell,) = section["cells"]
-    assert (cell["mode"], cell["delay_ms"], cell["motion"]) == ("tanks", 0.0, "squeeze")
+    assert (cell["controller"], cell["mode"], cell["delay_ms"], cell["motion"]) == (
+        "object_mapping", "tanks", 0.0, "squeeze")
     for key in ("tracking_rms_mm", "tracking_max_mm", "lag_max_mm", "return_mm", "return_deg",
                 "rotation_error_max_deg", "grip_variation", "force_error",
                 "rendered_internal_n", "cpu_s"):
@@ -62,6 +65,14 @@ def test_bench_transparency_rejects_an_unknown_motion(capsys, monkeypatch):
     monkeypatch.setenv("TELEOP_BENCH_TRANSPARENCY", "tanks:0:wiggle")
     assert main(["bench", "--only", "transparency"]) == ExitCode.INPUT
     assert "wiggle" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("spec", "named"), [("tanks:0:squeeze:pid", "pid"),
+                                              ("tanks:0:squeeze:ipc:x", "MODES")])
+def test_bench_transparency_rejects_an_unknown_controller(capsys, monkeypatch, spec, named):
+    monkeypatch.setenv("TELEOP_BENCH_TRANSPARENCY", spec)
+    assert main(["bench", "--only", "transparency"]) == ExitCode.INPUT
+    assert named in capsys.readouterr().err
 
 
 def test_force_error_and_a_faulted_cell_without_running_anything():

@@ -57,6 +57,7 @@ class Cell(NamedTuple):
     rt_ms: float
     loss: float
     outage: bool = False
+    controller: str = "object_mapping"  # slave.controller
 
 
 def network(cell: Cell) -> NetworkConfig:
@@ -68,7 +69,8 @@ def network(cell: Cell) -> NetworkConfig:
 
 def build(cell: Cell, mode: str) -> tuple[list, Any]:
     """The four real nodes of the cell's scenario, as the product builds them."""
-    overrides = [f"scenario.duration_s={DURATION_S}", f"passivity.mode={mode}"]
+    overrides = [f"scenario.duration_s={DURATION_S}", f"passivity.mode={mode}",
+                 f"slave.controller={cell.controller}"]
     if cell.scenario == "squeeze":
         gain = load_scenario(ROOT / "scenarios" / "squeeze.toml").configs.slave.k_if
         overrides.append(f"slave.squeeze_gain_n_per_m={2 * gain}")
@@ -241,9 +243,9 @@ TRACKING_MAX_M = 0.008
 
 
 @functools.cache
-def reference(scenario: str) -> np.ndarray:
+def reference(scenario: str, controller: str = "object_mapping") -> np.ndarray:
     """Rendered force sum of the no-delay, lossless run (tanks), per master sample."""
-    return _force(simulate(Cell(scenario, 0, 0.0), "tanks"))
+    return _force(simulate(Cell(scenario, 0, 0.0, controller=controller), "tanks"))
 
 
 def force_error(r: Result, f_ref: np.ndarray) -> float:
@@ -253,14 +255,15 @@ def force_error(r: Result, f_ref: np.ndarray) -> float:
 
 
 def check_graceful(r: Result, cell: Cell) -> None:
-    f_ref = reference(cell.scenario)
+    f_ref = reference(cell.scenario, cell.controller)
     err, limit = force_error(r, f_ref), FORCE_ERROR_MAX_SHARE * float(np.mean(f_ref))
     assert err < limit, f"{cell}: rendered-force error {err:.2f} N RMS (limit {limit:.2f} N)"
     assert r.tracking_rms_m < TRACKING_MAX_M, f"{cell}: tracking RMS {r.tracking_rms_m:.4f} m"
 
 
 def _cell_id(c: Cell) -> str:
-    return f"{c.scenario}-{c.rt_ms:g}ms-{c.loss:g}{'-outage' if c.outage else ''}"
+    controller = "" if c.controller == "object_mapping" else f"-{c.controller}"
+    return f"{c.scenario}-{c.rt_ms:g}ms-{c.loss:g}{'-outage' if c.outage else ''}{controller}"
 
 
 @pytest.mark.parametrize("cell", [pytest.param(c, id=_cell_id(c)) for c in CI_CELLS])
@@ -322,6 +325,45 @@ def test_tdpa_does_not_ring_on_loans_at_half_loss(seed):
     (seed 3 rang at 5 Hz with lossless loans: 0.0104 m/s RMS at the end, docs/passivity.md)."""
     cell = Cell("squeeze", 50, 0.5)
     check_tdpa(simulate(cell, "tdpa", seed=seed), cell)
+
+
+#: The torque controllers behind the same passivity seam (docs/controllers.md): the slave port
+#: is the controller's object spring; the ledger closes and the layer stays passive.
+CONTROLLER_CELLS = [Cell("squeeze", 200, 0.2, outage=True, controller=c)
+                    for c in ("ipc", "object_stiffness")]
+_CONTROLLER_IDS = [_cell_id(c) for c in CONTROLLER_CELLS]
+
+
+@functools.cache
+def simulate_cached(cell: Cell, mode: str) -> Result:
+    return simulate(cell, mode)
+
+
+@pytest.mark.parametrize("cell", CONTROLLER_CELLS, ids=_CONTROLLER_IDS)
+def test_each_torque_controller_behind_tdpa(cell):
+    check_tdpa(simulate_cached(cell, "tdpa"), cell)
+
+
+@pytest.mark.parametrize("cell", CONTROLLER_CELLS, ids=_CONTROLLER_IDS)
+def test_each_torque_controller_behind_the_tanks_keeps_the_ledger(cell):
+    r = simulate_cached(cell, "tanks")
+    assert r.worst_margin_j >= -1e-6, f"{cell}: ledger broken by {-r.worst_margin_j:.3g} J"
+    assert r.tank_min_j >= 0.0 and r.tank_max_j <= PassivityConfig().tank_max_j + 1e-12, cell
+    assert r.finite and r.f_max_n <= 12.0 + 1e-9, cell
+    assert r.port_mismatch_j < 1e-6, f"{cell}: master books {r.port_mismatch_j:.3g} J off"
+    assert r.internal_force_mean_n > 1.0, cell
+    check_graceful(r, cell)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the tanks bound the energy but do not stop a limit cycle of the stiff squeeze (twice the "
+    "shipped squeeze gain) through a torque controller at 200 ms round trip: the masters keep "
+    "moving at 0.015 (IPC) and 0.04 m/s (object stiffness) RMS; TDPA and the shipped gain "
+    "do not ring (docs/controllers.md)"))
+@pytest.mark.parametrize("cell", CONTROLLER_CELLS, ids=_CONTROLLER_IDS)
+def test_each_torque_controller_behind_the_tanks_comes_to_rest(cell):
+    r = simulate_cached(cell, "tanks")
+    assert r.v_rms_last2s < 0.01, f"{cell}: fingertip velocity RMS {r.v_rms_last2s:.4f}"
 
 
 def run_full_matrix(mode: str, checks, columns: str, extra) -> None:

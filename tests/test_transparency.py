@@ -8,6 +8,8 @@ optionally a squeeze, at speeds up to 2–3 cm/s) and each run is held to the ta
   second after the operator returns; the cube turns by the segment's angle ± 1.5°; the grip
   within ±15 % (internal forces off, the paper's first experiment), and after a squeeze that
   is undone the grip is back within ±15 %;
+- the same zero-delay targets through each torque controller (``slave.controller``: the IPC,
+  object stiffness), the IPC's turn allowed to come out short (``TURN_SHARE_MIN``);
 - 25 ms one-way, tanks: during motion the error stays within v·RTT + 1.5 mm and the cube is
   within 1 mm of its target one second after the operator stops.
 
@@ -68,12 +70,15 @@ def final_internal_force(r) -> float:
     return float(r.streams["slave/telemetry"][-1][1].internal_force)
 
 
-def check_no_delay(r, motion: Motion) -> None:
+def check_no_delay(r, motion: Motion, turn_share_min: float = 1.0) -> None:
+    """The zero-delay targets; the cube turns at least ``turn_share_min`` of the segment's
+    angle (less 1.5°) and at most the angle plus 1.5°."""
     assert r.held
     assert r.tracking_rms_m <= 1.5e-3 and r.tracking_max_m <= 3e-3, r[:4]
     assert r.return_m <= 0.5e-3 and r.return_rad <= math.radians(1.0), r[:6]
-    assert abs(r.turn_rad - r.target_turn_rad) <= math.radians(1.5), (r.turn_rad,
-                                                                     r.target_turn_rad)
+    tol = math.radians(1.5)
+    assert turn_share_min * r.target_turn_rad - tol <= r.turn_rad <= r.target_turn_rad + tol, (
+        r.turn_rad, r.target_turn_rad)
     if motion.squeeze_m:  # the squeeze is undone with the opening: the grip comes back
         assert abs(final_internal_force(r) / r.f_int_start_n - 1.0) <= 0.15
     else:  # rigid motion only: the grip stays (the paper's first experiment)
@@ -85,6 +90,20 @@ def check_no_delay(r, motion: Motion) -> None:
 @given(motion=motions(max_speed=0.02))
 def test_random_paths_without_delay(mode, motion):
     check_no_delay(run_motion(motion, mode, 0.0), motion)
+
+
+#: The least share of the segment's turn the cube makes under each torque controller: the
+#: IPC's coupling springs end on material points of the distal links, so the pads roll on the
+#: cube and a tilt comes out short (about 77 % of a 10° tilt about x_m; docs/controllers.md).
+TURN_SHARE_MIN = {"ipc": 0.7, "object_stiffness": 1.0}
+
+
+@pytest.mark.parametrize("controller", sorted(TURN_SHARE_MIN))
+@SETTINGS
+@given(motion=motions(max_speed=0.02))
+def test_random_paths_through_each_torque_controller(controller, motion):
+    r = run_motion(motion, "tanks", 0.0, overrides=[f"slave.controller={controller}"])
+    check_no_delay(r, motion, TURN_SHARE_MIN[controller])
 
 
 @SETTINGS

@@ -6,9 +6,11 @@ Grid: passivity mode {tanks, tdpa, off} × one-way delay {0, 25, 100, 400} ms ×
 closes by 8 mm with internal forces on}; every motion goes there (minimum-jerk, peak fingertip
 speed 10 mm/s), holds 2.5 s, comes back and rests 3 s. ``quick`` runs ``tanks`` at 0 and 100 ms
 only (all four motions). The environment variable ``TELEOP_BENCH_TRANSPARENCY`` narrows the
-grid to ``MODES:DELAYS:MOTIONS``, each a comma list, an empty part keeping the default
-(``tanks:0:squeeze`` is one cell); the 0 ms run of every mode and motion is always run, since
-it is the force reference. ``TELEOP_BENCH_JOBS`` sets the worker processes (default: up to
+grid to ``MODES:DELAYS:MOTIONS[:CONTROLLERS]``, each a comma list, an empty part keeping the
+default (``tanks:0:squeeze`` is one cell; ``tanks:0::object_mapping,ipc,object_stiffness``
+runs the four motions through each slave controller, ``slave.controller``, whose default is
+``object_mapping`` alone); the 0 ms run of every controller, mode and motion is always run,
+since it is the force reference. ``TELEOP_BENCH_JOBS`` sets the worker processes (default: up to
 2; the runs are deterministic, so the numbers do not depend on it).
 
 Each cell (``"cells"`` in the JSON; lengths mm, angles deg, times s):
@@ -40,9 +42,10 @@ import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
-from typing import Any
+from typing import Any, NamedTuple
 
 MODES = ("tanks", "tdpa", "off")
+CONTROLLERS = ("object_mapping",)
 DELAYS_MS = (0.0, 25.0, 100.0, 400.0)
 MOTIONS = ("translate", "tilt", "twist", "squeeze")
 QUICK_MODES, QUICK_DELAYS_MS = ("tanks",), (0.0, 100.0)
@@ -51,6 +54,7 @@ HOLD_S, REST_S, ANGLE_DEG = 2.5, 3.0, 12.0
 
 #: The table printed under the timings: (JSON key, column header, format).
 COLUMNS = (
+    ("controller", "controller", "{}"),
     ("mode", "mode", "{}"),
     ("delay_ms", "delay ms", "{:g}"),
     ("motion", "motion", "{}"),
@@ -86,20 +90,33 @@ def motion(name: str) -> Any:
     return Motion(name, hold_s=HOLD_S, rest_s=REST_S, **kinds[name])
 
 
-def grid(quick: bool) -> tuple[tuple[str, ...], tuple[float, ...], tuple[str, ...]]:
-    """(modes, delays in ms, motions) of this run: the full or quick grid, narrowed by
-    ``TELEOP_BENCH_TRANSPARENCY``; 0 ms is always in the delays."""
+class Grid(NamedTuple):
+    """The cells of one run: every controller × mode × delay (ms) × motion."""
+
+    modes: tuple[str, ...]
+    delays_ms: tuple[float, ...]
+    motions: tuple[str, ...]
+    controllers: tuple[str, ...] = CONTROLLERS
+
+
+def grid(quick: bool) -> Grid:
+    """The full or quick grid, narrowed by ``TELEOP_BENCH_TRANSPARENCY``; 0 ms is always in
+    the delays."""
     from contract.errors import InputError
+    from slave_hand.controllers import CONTROLLERS as KNOWN_CONTROLLERS
 
     modes, delays, motions = (QUICK_MODES, QUICK_DELAYS_MS, MOTIONS) if quick else (
         MODES, DELAYS_MS, MOTIONS)
+    controllers = CONTROLLERS
     spec = os.environ.get(GRID_ENV, "").strip()
     if spec:
         parts = spec.split(":")
-        if len(parts) != 3:
-            raise InputError(f"{GRID_ENV}={spec!r}: expected MODES:DELAYS:MOTIONS")
+        if len(parts) not in (3, 4):
+            raise InputError(f"{GRID_ENV}={spec!r}: expected MODES:DELAYS:MOTIONS[:CONTROLLERS]")
         picked = [tuple(x.strip() for x in p.split(",") if x.strip()) for p in parts]
-        for given, known, what in ((picked[0], MODES, "mode"), (picked[2], MOTIONS, "motion")):
+        picked += [()] * (4 - len(picked))
+        for given, known, what in ((picked[0], MODES, "mode"), (picked[2], MOTIONS, "motion"),
+                                   (picked[3], tuple(KNOWN_CONTROLLERS), "controller")):
             unknown = sorted(set(given) - set(known))
             if unknown:
                 raise InputError(f"{GRID_ENV}: unknown {what}(s) {unknown}; known: {known}")
@@ -112,7 +129,8 @@ def grid(quick: bool) -> tuple[tuple[str, ...], tuple[float, ...], tuple[str, ..
         modes = picked[0] or modes
         delays = picked_delays or delays
         motions = picked[2] or motions
-    return modes, tuple(sorted({0.0, *delays})), motions
+        controllers = picked[3] or controllers
+    return Grid(modes, tuple(sorted({0.0, *delays})), motions, controllers)
 
 
 def _warm() -> None:
@@ -122,14 +140,16 @@ def _warm() -> None:
     warm_up_all()
 
 
-def _cell(mode: str, delay_ms: float, motion_name: str) -> tuple[Any, float, str | None]:
+def _cell(controller: str, mode: str, delay_ms: float,
+          motion_name: str) -> tuple[Any, float, str | None]:
     """One run, its streams dropped (they are large); with its CPU time in s, and the fault
     that stopped it (the result is then None)."""
     from teleop_app.transparency import run_motion
 
     c0 = time.process_time()
     try:
-        result = run_motion(motion(motion_name), mode, delay_ms)._replace(streams=None)
+        result = run_motion(motion(motion_name), mode, delay_ms,
+                            [f"slave.controller={controller}"])._replace(streams=None)
         fault = None
     except RuntimeError as exc:  # the run faulted (a node died or went stale)
         result, fault = None, str(exc)
@@ -141,10 +161,10 @@ def _finite(value: float) -> float | None:
 
 
 def cell_row(mode: str, delay_ms: float, motion_name: str, result: Any, cpu_s: float,
-             fault: str | None = None) -> dict[str, Any]:
+             fault: str | None = None, controller: str = "object_mapping") -> dict[str, Any]:
     """The JSON cell of one :class:`~teleop_app.transparency.Transparency` result (its
     ``force_error`` already filled in); every metric None when the run faulted."""
-    key = {"mode": mode, "delay_ms": delay_ms, "motion": motion_name}
+    key = {"controller": controller, "mode": mode, "delay_ms": delay_ms, "motion": motion_name}
     if result is None:
         return {**key, **dict.fromkeys(METRICS), "settled": False, "held": False,
                 "cpu_s": cpu_s, "fault": fault}
@@ -187,9 +207,10 @@ def _jobs(n_cells: int) -> int:
     return max(1, min(jobs, n_cells))
 
 
-def run_cells(keys: Sequence[tuple[str, float, str]],
+def run_cells(keys: Sequence[tuple[str, str, float, str]],
               jobs: int) -> list[tuple[Any, float, str | None]]:
-    """:func:`_cell` of every (mode, delay, motion), in ``jobs`` spawned processes (> 1).
+    """:func:`_cell` of every (controller, mode, delay, motion), in ``jobs`` spawned processes
+    (> 1).
 
     The kernels are loaded here first, so after a kernel edit this process compiles them
     once and the workers load them, instead of every worker compiling them at once."""
@@ -204,25 +225,25 @@ def run(quick: bool) -> dict[str, Any]:
     """Every cell of the grid (see the module doc), as JSON cells and a printed table."""
     from teleop_app.transparency import with_force_error
 
-    modes, delays, motions = grid(quick)
-    keys = [(mode, d, m) for mode in modes for m in motions for d in delays]
+    modes, delays, motions, controllers = grid(quick)
+    keys = [(c, mode, d, m) for c in controllers for mode in modes for m in motions
+            for d in delays]
     jobs = _jobs(len(keys))
     t0 = time.perf_counter()
     results = dict(zip(keys, run_cells(keys, jobs), strict=True))
     wall_s = time.perf_counter() - t0
     cells = []
-    for mode in modes:
-        for d in delays:
-            for m in motions:
-                result, cpu_s, fault = results[(mode, d, m)]
-                reference = results[(mode, 0.0, m)][0]
-                if result is not None and reference is not None:
-                    result = with_force_error(result, reference)
-                cells.append(cell_row(mode, d, m, result, cpu_s, fault))
+    for c, mode, d, m in sorted(keys, key=lambda k: (
+            controllers.index(k[0]), modes.index(k[1]), k[2], motions.index(k[3]))):
+        result, cpu_s, fault = results[(c, mode, d, m)]
+        reference = results[(c, mode, 0.0, m)][0]
+        if result is not None and reference is not None:
+            result = with_force_error(result, reference)
+        cells.append(cell_row(mode, d, m, result, cpu_s, fault, c))
     cpu = [c["cpu_s"] for c in cells]
     return {
         "grid": {"modes": list(modes), "delays_ms": list(delays), "motions": {
-            m: motion(m)._asdict() for m in motions}},
+            m: motion(m)._asdict() for m in motions}, "controllers": list(controllers)},
         "cells": cells,
         "wall_s": wall_s,
         "jobs": jobs,
