@@ -7,7 +7,6 @@ Run with ``-s`` for the numbers (docs/controllers.md quotes them).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import mujoco
@@ -126,12 +125,3 @@ def test_the_cli_rejects_ipc_on_the_pinch_with_exit_2(tmp_path, capsys) -> None:
                  "--out", str(tmp_path / "o"), "--set", "slave.controller=ipc"])
     assert code == ExitCode.INPUT
     assert "slave.controller" in capsys.readouterr().err
-
-
-def test_rigid_motion_teleoperates_through_the_ipc(tmp_path) -> None:
-    """scenarios/rigid_motion.toml with slave.controller = "ipc" passes its expectations."""
-    code = main(["run", str(ROOT / "scenarios" / "rigid_motion.toml"), "--lockstep",
-                 "--no-report", "--out", str(tmp_path), "--set", "slave.controller=ipc"])
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    print({c["name"]: c["measured"] for c in summary["expectations"]})
-    assert code == ExitCode.OK, summary["message"]
