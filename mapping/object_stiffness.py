@@ -25,10 +25,11 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import pinocchio as pin
 
 from mapping.grasp import grasp_matrix
 from mapping.linalg import DEFAULT_RTOL, null_space, pinv
+from mapping.pose import quat_wxyz, rotation_of
 
 #: Below this distance of the object centre from a fingertip the centre direction is
 #: undefined (m).
@@ -67,9 +68,8 @@ def pose_error(palm_T_goal: np.ndarray, palm_T_object: np.ndarray) -> np.ndarray
     """e = [o_d − o; θ] (6,): θ the rotation vector of R_d Rᵀ in {N_s} (poses [x y z qw qx qy
     qz]); the spatial form of R2 paper eq. 9's error [x_od − x_o, y_od − y_o, φ_d − φ]."""
     goal, obj = np.asarray(palm_T_goal, dtype=float), np.asarray(palm_T_object, dtype=float)
-    R_d = Rotation.from_quat(goal[3:], scalar_first=True)
-    R = Rotation.from_quat(obj[3:], scalar_first=True)
-    return np.concatenate([goal[:3] - obj[:3], (R_d * R.inv()).as_rotvec()])
+    return np.concatenate([goal[:3] - obj[:3],
+                           pin.log3(rotation_of(goal) @ rotation_of(obj).T)])
 
 
 def object_stiffness_matrix(k_translation: float, k_rotation: float) -> np.ndarray:
@@ -198,4 +198,4 @@ def fit_object_pose(points_B: np.ndarray, points_Ns: np.ndarray) -> np.ndarray:
     U, _, Vt = np.linalg.svd((a - ca).T @ (b - cb))
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
     R = Vt.T @ D @ U.T
-    return np.concatenate([cb - R @ ca, Rotation.from_matrix(R).as_quat(scalar_first=True)])
+    return np.concatenate([cb - R @ ca, quat_wxyz(R)])

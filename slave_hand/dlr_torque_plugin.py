@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from mapping.ipc import internal_force_direction
+from mapping.pose import quat_wxyz, rotation_of
 from mapping.slave_mapping import SlaveCycle
 from slave_hand.config import SlaveConfig
 from slave_hand.controllers import build_controller
@@ -38,16 +39,6 @@ from slave_hand.dlr_plugin import DlrHitHand
 from slave_hand.grasp_acquisition import settled_grasp
 from slave_hand.hand_plugin import Port
 from slave_hand.torque_control import HeldGrasp, ObjectGoal, TorqueController
-
-
-def _quat_wxyz(R: np.ndarray) -> np.ndarray:
-    q = pin.Quaternion(R)
-    return np.array([q.w, q.x, q.y, q.z])
-
-
-def _rotation(q_wxyz: np.ndarray) -> np.ndarray:
-    w, x, y, z = q_wxyz
-    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
 
 
 class DlrTorqueHand(DlrHitHand):
@@ -81,7 +72,7 @@ class DlrTorqueHand(DlrHitHand):
         lo, hi = self._grip_range
         self.controller.start(sim, HeldGrasp(self.fingers, points, pose, grip, normals))
         sim.use_controller(self.controller)
-        self._p0, self._R0 = pose[:3].copy(), _rotation(pose[3:])
+        self._p0, self._R0 = pose[:3].copy(), rotation_of(pose)
         self._p_d, self._R_d, self._grip = pose[:3].copy(), self._R0.copy(), grip
         self.lower = np.concatenate([self._p0 - self._travel, np.full(3, -self._tilt),
                                      [min(lo, grip)]])
@@ -107,7 +98,7 @@ class DlrTorqueHand(DlrHitHand):
 
     def port(self) -> Port:
         pose = self.object_pose()
-        measured = np.concatenate([pose[:3], pin.log3(_rotation(pose[3:]) @ self._R0.T),
+        measured = np.concatenate([pose[:3], pin.log3(rotation_of(pose) @ self._R0.T),
                                    [self.measured_grip()]])
         k = np.concatenate([np.diag(self.controller.stiffness()),
                             [self.controller.grip_compliance()]])
@@ -118,12 +109,12 @@ class DlrTorqueHand(DlrHitHand):
         if np.any(step[3:6]):
             self._R_d = pin.exp3(np.asarray(step[3:6], dtype=float)) @ self._R_d
         self._grip = min(max(self._grip + float(step[6]), self.lower[6]), self.upper[6])
-        self.controller.set_goal(ObjectGoal(np.concatenate([self._p_d, _quat_wxyz(self._R_d)]),
+        self.controller.set_goal(ObjectGoal(np.concatenate([self._p_d, quat_wxyz(self._R_d)]),
                                             self._grip))
 
     def goal(self) -> ObjectGoal:
         """The goal the controller was last given."""
-        return ObjectGoal(np.concatenate([self._p_d, _quat_wxyz(self._R_d)]), self._grip)
+        return ObjectGoal(np.concatenate([self._p_d, quat_wxyz(self._R_d)]), self._grip)
 
     def joint_telemetry(self) -> tuple[list[float], list[float]]:
         sim = self.sim

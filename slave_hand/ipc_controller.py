@@ -40,6 +40,7 @@ from mapping.ipc import (
     object_spring_stiffness,
 )
 from mapping.ipc_kernels import ipc_step_kernel
+from mapping.pose import quat_wxyz
 from slave_hand.contacts import ContactReader
 from slave_hand.ipc_config import IpcConfig
 from slave_hand.torque_control import HeldGrasp, ObjectGoal
@@ -219,5 +220,4 @@ class IpcController:
 
     def virtual_pose(self) -> np.ndarray:
         """[x y z qw qx qy qz] (7,) of the virtual object in {N_s}."""
-        q = pin.Quaternion(self.R_v)
-        return np.concatenate([self.p_v, [q.w, q.x, q.y, q.z]])
+        return np.concatenate([self.p_v, quat_wxyz(self.R_v)])

@@ -41,6 +41,7 @@ from mapping.object_stiffness import (
     object_stiffness_matrix,
     pose_error,
 )
+from mapping.pose import rotation_of
 from slave_hand.config import FINGERS, SlaveConfig
 from slave_hand.contacts import ContactReader
 from slave_hand.hand import SlaveHand
@@ -164,7 +165,7 @@ class ObjectStiffnessController:
         self._kinematics(hand)
         self._p_track = self._to_distal(points)  # the fingertips the pose is fitted to
         pose0 = np.asarray(grasp.palm_T_object, dtype=float)
-        R0 = _rotation(pose0)
+        R0 = rotation_of(pose0)
         self._points_B = (points - pose0[:3]) @ R0  # R0ᵀ (p − o0), row-wise
         self._reader = reader = ContactReader(hand.m, index, fingers)
         self._d = hand.d
@@ -208,7 +209,7 @@ class ObjectStiffnessController:
             self._p_local[touching] = self._to_distal(reader.point)[touching]
             self.x[touching] = reader.point[touching]
         x = self.x
-        R = _rotation(pose)
+        R = rotation_of(pose)
         o = pose[:3]
         w = self.K_obj @ pose_error(goal.palm_T_object, pose) + self._w_weight
         centre = contact_plane_centre(x, o)
@@ -253,13 +254,6 @@ class ObjectStiffnessController:
         """n / k_x: the grip's internal forces are set-point offsets of the n fingertip springs
         K_x (R2 paper eq. 14), energy ½ n g² / k_x."""
         return len(self.fingers) / float(self.K_x[0, 0])
-
-
-def _rotation(pose: np.ndarray) -> np.ndarray:
-    """R (3, 3) of a pose [x y z qw qx qy qz]."""
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, np.ascontiguousarray(pose[3:], dtype=float))
-    return R.reshape(3, 3)
 
 
 @warms
