@@ -16,12 +16,25 @@ every kernel call and fix the array's length, where a layout's array may go on p
 ``SIZE``). The Python side reads a field by name through ``MX.slices.v`` (a slice) and builds
 a constants array by name with :meth:`Layout.pack`.
 
+A field may be empty (size 0): its offset is where the next field starts. An empty last
+field is a tail, of any length, after ``SIZE``: its offset is ``SIZE`` and the array is made
+longer (``new(extra=...)``), as a side's passivity state ends in the plans of its latency::
+
+    MT = layout("MT", tank=1, plans=0)       # MT.plans == MT.SIZE == 1
+
+A layout extends another with :meth:`Layout.extend` (the other's fields first, at their
+offsets, then the new ones: a kernel shared by both reads either), unless the other ends in
+a tail. By name, :meth:`Layout.offset` gives a field's offset, :meth:`Layout.view` its
+elements of an array, :meth:`Layout.run` one view over consecutive one-element fields (read
+with one ``tolist``) and :meth:`Layout.new` a zero state with fields set.
+
 The offsets count elements of the array's first axis: a layout of a 2-d array names rows.
 """
 
 from __future__ import annotations
 
 from collections import namedtuple
+from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -56,9 +69,7 @@ class Layout(tuple):
         out = np.zeros(self.SIZE)
         covered = np.zeros(self.SIZE, dtype=np.int64)
         for name, value in values.items():
-            sl = getattr(self.slices, name, None)
-            if sl is None:
-                raise ValueError(f"{type(self).__name__} has no field {name!r}")
+            sl = self._slice(name)
             v = np.asarray(value, dtype=np.float64).ravel()
             if v.size != sl.stop - sl.start:
                 raise ValueError(f"{type(self).__name__}.{name} holds {sl.stop - sl.start} "
@@ -71,8 +82,52 @@ class Layout(tuple):
             raise ValueError(f"{type(self).__name__}.pack: fields not set exactly once: {bad}")
         return out
 
+    def offset(self, name: str) -> int:
+        """The offset of the field ``name`` (nested ones flattened: ``tank_level``)."""
+        return self._slice(name).start
 
-_RESERVED = frozenset(("SIZE", "fields", "slices", "pack", "count", "index"))
+    def view(self, state: np.ndarray, name: str) -> np.ndarray:
+        """The elements of the field ``name`` of ``state`` (a view)."""
+        return state[self._slice(name)]
+
+    def new(self, extra: int = 0, values: Mapping[str, Any] | None = None) -> np.ndarray:
+        """A zero float64 array of SIZE + ``extra`` (the tail's length) with ``values``
+        (field name → number, or a sequence of the field's size) set."""
+        out = np.zeros(self.SIZE + extra)
+        for name, value in (values or {}).items():
+            out[self._slice(name)] = value
+        return out
+
+    def run(self, state: np.ndarray, *names: str) -> np.ndarray:
+        """The view of ``state`` over the fields ``names``, which must be consecutive
+        one-element fields in this order; ValueError otherwise."""
+        start = self.offset(names[0])
+        spans = [(sl.start, sl.stop) for sl in map(self._slice, names)]
+        if spans != [(start + i, start + i + 1) for i in range(len(names))]:
+            raise ValueError(f"{type(self).__name__}: {', '.join(names)} are not consecutive "
+                             "one-element fields")
+        return state[start:start + len(names)]
+
+    def extend(self, name: str, **sizes: int | Layout) -> Layout:
+        """The layout ``name`` of this one's fields, at their offsets, then ``sizes``
+        (as :func:`layout`); ValueError if this one ends in a tail or a name repeats."""
+        if self.fields and self.fields[-1].size == 0:
+            raise ValueError(f"{type(self).__name__} ends in {self.fields[-1].name}, a tail "
+                             "of any length")
+        own = {f.name: f.size if f.nested is None else f.nested for f in self.fields}
+        if repeated := sorted(own.keys() & sizes.keys()):
+            raise ValueError(f"layout {name}: {type(self).__name__} already has {repeated}")
+        return layout(name, **own, **sizes)
+
+    def _slice(self, name: str) -> slice:
+        """The slice of the field ``name``; ValueError if there is none."""
+        if name not in self.slices._fields:
+            raise ValueError(f"{type(self).__name__} has no field {name!r}")
+        return getattr(self.slices, name)
+
+
+_RESERVED = frozenset(("SIZE", "fields", "slices", "pack", "offset", "view", "new", "run",
+                       "extend", "count", "index"))
 
 
 def _flat(fields: tuple[Field, ...], prefix: str, base: int) -> list[tuple[str, int, int]]:

@@ -99,11 +99,45 @@ def test_pack_sets_every_element_exactly_once():
         lay.pack(a=1.0, b=(1, 2), c=3)
 
 
+def test_fields_by_name():
+    lay = layout("Lay", a=1, b=layout("Inner", c=1, d=2), e=1)
+    state = np.arange(float(lay.SIZE + 1))
+    assert (lay.offset("a"), lay.offset("b"), lay.offset("b_d"), lay.offset("e")) == (0, 1, 2, 4)
+    assert lay.view(state, "b_d").tolist() == [2.0, 3.0] and lay.view(state, "b").size == 3
+    lay.view(state, "b_d")[:] = -1.0  # a view
+    assert state[2:4].tolist() == [-1.0, -1.0]
+    assert lay.run(state, "a", "b_c").tolist() == [0.0, 1.0]
+    with pytest.raises(ValueError, match="not consecutive"):
+        lay.run(state, "a", "e")
+    with pytest.raises(ValueError, match="not consecutive"):
+        lay.run(state, "b_c", "b_d")  # b_d holds 2
+    with pytest.raises(ValueError, match="no field 'count'"):
+        lay.offset("count")
+    new = lay.new(2, {"a": 1.0, "b_d": (2.0, 3.0), "e": 4.0})
+    assert new.tolist() == [1.0, 0.0, 2.0, 3.0, 4.0, 0.0, 0.0]
+    assert lay.new().tolist() == [0.0] * lay.SIZE
+
+
+def test_extend_keeps_the_fields_and_a_tail_ends_a_layout():
+    head = layout("Head", a=1, b=layout("Inner", c=2))
+    mode = head.extend("Mode", d=1, plans=0)
+    assert type(mode).__name__ == "Mode" and mode.fields[:2] == head.fields
+    assert (mode.a, mode.b_c, mode.d, mode.plans, mode.SIZE) == (0, 1, 3, 4, 4)
+    assert mode.new(3)[mode.plans:].size == 3  # the tail: what follows SIZE
+    with pytest.raises(ValueError, match="ends in plans, a tail of any length"):
+        mode.extend("More", e=1)
+    with pytest.raises(ValueError, match=r"already has \['a'\]"):
+        head.extend("Again", a=1)
+
+
 def test_layout_rejects_what_cannot_be_a_field():
     with pytest.raises(ValueError, match="cannot name a field"):
         layout("Bad", SIZE=1)
     with pytest.raises(ValueError, match="cannot name a field"):
         layout("Bad", _hidden=1)
+    for method in ("offset", "view", "new", "run", "extend"):
+        with pytest.raises(ValueError, match="cannot name a field"):
+            layout("Bad", **{method: 1})
     with pytest.raises(ValueError, match="size >= 0"):
         layout("Bad", a=-1)
     with pytest.raises(ValueError, match="size >= 0"):
