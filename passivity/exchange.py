@@ -21,8 +21,8 @@ from typing import ClassVar
 import numpy as np
 
 from mapping.jit import warms
+from mapping.layout import Layout
 from passivity.config import PassivityConfig
-from passivity.layout import Layout
 from passivity.packets import EnergyPacket, PacketFilter
 from passivity.tank import EnergyTank, tank_send
 from passivity.tdpa import (
@@ -51,12 +51,12 @@ class TankExchange(_Exchange):
     def _init_exchange(self, keep_j: float, lend_j: float) -> None:
         """keep_j, lend_j: the level this side keeps while the remote sends energy, and
         while it sends none (_keep_level)."""
-        c, at = self.config, self.LAYOUT.at
+        c, lay = self.config, self.LAYOUT
         self.keep_j, self.lend_j = keep_j, lend_j
         self.tank = EnergyTank(c.tank_initial_j, c.tank_min_j, c.tank_max_j,
                                self.LAYOUT.view(self.state, "tank"))
         self.packets = PacketFilter(c.seq_window)
-        self._duplicates, self._too_old = at.duplicates, at.too_old
+        self._duplicates, self._too_old = lay.duplicates, lay.too_old
 
     def _credit(self, packet: EnergyPacket | None) -> float:
         """The packet's energy for the tank (once per seq, packets.py), J."""

@@ -18,9 +18,10 @@ from typing import ClassVar
 import numpy as np
 
 from mapping.jit import warms
+from mapping.layout import Layout
 from passivity.config import PassivityConfig
 from passivity.exchange import NoExchange, TankExchange, TdpaExchange
-from passivity.layout import MASTER, MASTER_TANKS, MASTER_TDPA, Layout
+from passivity.layout import MASTER, MASTER_TANKS, MASTER_TDPA
 from passivity.master_cycle import (
     F_PREV,
     P_PREV,
@@ -171,12 +172,12 @@ class MasterTanks(TankExchange, _Master):
             "desired": c.master_desired_j, "soft_band": c.soft_band_j,
         }, tail_size=max(1, int(c.latency_samples)))
         self._telemetry_run = MASTER_TANKS.run(
-            self.state, "monitor.out_j", "monitor.in_j", "f_max", "scale", "tank.level",
-            "tank.initial", "tank.port", "tank.sent", "tank.received", "tank.dissipated",
-            "tank.min", "tank.max", "duplicates", "too_old", "damping")
+            self.state, "monitor_out_j", "monitor_in_j", "f_max", "scale", "tank_level",
+            "tank_initial", "tank_port", "tank_sent", "tank_received", "tank_dissipated",
+            "tank_min", "tank_max", "duplicates", "too_old", "damping")
 
     def _reserved_j(self) -> float:
-        return float(self.state[MASTER_TANKS.at.reserved])
+        return float(self.state[MASTER_TANKS.reserved])
 
     def telemetry(self) -> dict[str, float]:
         """Values for MasterTelemetry.passivity (all floats)."""
@@ -205,7 +206,7 @@ class MasterTdpa(TdpaExchange, _Master):
             "harvest_desired": c.tdpa_desired_j, "request_level": c.tdpa_request_j,
             "soft_band": c.soft_band_j,
         })
-        self._telemetry_run = MASTER_TDPA.run(self.state, "monitor.out_j", "monitor.in_j",
+        self._telemetry_run = MASTER_TDPA.run(self.state, "monitor_out_j", "monitor_in_j",
                                               "f_max", "damping", "harvest")
 
     def telemetry(self) -> dict[str, float]:
@@ -224,7 +225,7 @@ class MasterOff(NoExchange, _Master):
 
     def __init__(self, config: PassivityConfig) -> None:
         super().__init__(config, {"f_max": config.force_max_n})
-        self._telemetry_run = MASTER.run(self.state, "monitor.out_j", "monitor.in_j")
+        self._telemetry_run = MASTER.run(self.state, "monitor_out_j", "monitor_in_j")
 
     def telemetry(self) -> dict[str, float]:
         """Values for MasterTelemetry.passivity (all floats; γ is 1, no damping)."""

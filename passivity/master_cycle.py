@@ -42,9 +42,9 @@ from passivity.status import Status
 from passivity.tank import tank_budget, tank_exchange, tank_receive
 from passivity.tdpa import commit, deficit_j, impedance_alpha, need_j, observer_j
 
-M, MT, MD = MASTER.at, MASTER_TANKS.at, MASTER_TDPA.at
-O, T = OBSERVER.at, TANK.at
-FLOW_SIZE, TANK_SIZE, OBSERVER_SIZE = FLOW.size, TANK.size, OBSERVER.size
+M, MT, MD = MASTER, MASTER_TANKS, MASTER_TDPA
+O, T = OBSERVER, TANK
+FLOW_SIZE, TANK_SIZE, OBSERVER_SIZE = FLOW.SIZE, TANK.SIZE, OBSERVER.SIZE
 
 # layout of the memory (5, ports, components): previous p, previous Δp, previous output,
 # this Δp, this tank-level damping force

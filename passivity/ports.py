@@ -16,7 +16,7 @@ import numpy as np
 from mapping.jit import njit
 from passivity.layout import FLOW
 
-F = FLOW.at
+F = FLOW
 
 
 @njit(cache=True)

@@ -21,10 +21,11 @@ from typing import ClassVar
 import numpy as np
 
 from mapping.jit import warms
+from mapping.layout import Layout
 from passivity.config import PassivityConfig
 from passivity.drift import DriftCompensator
 from passivity.exchange import NoExchange, TankExchange, TdpaExchange
-from passivity.layout import SLAVE, SLAVE_TANKS, SLAVE_TDPA, Layout
+from passivity.layout import SLAVE, SLAVE_TANKS, SLAVE_TDPA
 from passivity.packets import EnergyPacket
 from passivity.port import SlaveOutput
 from passivity.rows import first_nonfinite
@@ -103,7 +104,7 @@ class _Slave(ABC):
     @property
     def damper_j(self) -> float:
         """Energy credited from the impedance damper so far, J."""
-        return float(self.state[SLAVE.at.damper])
+        return float(self.state[SLAVE.damper])
 
     def step(self, dq_ref_req: np.ndarray, q_ref: np.ndarray, q: np.ndarray,
              k_q: np.ndarray | float, packet: EnergyPacket | None = None,
@@ -149,7 +150,7 @@ class _Slave(ABC):
             raise _Unconverted from None
         if self._q_prev.shape[0] != n:
             self._q_prev = np.zeros(n)
-            self.state[SLAVE.at.has_prev] = 0.0
+            self.state[SLAVE.has_prev] = 0.0
         d = _NONE if d_q is None else d_q
         lo = _NONE if q_min is None else q_min
         hi = _NONE if q_max is None else q_max
@@ -202,9 +203,9 @@ class SlaveTanks(TankExchange, _Slave):
                                   "recovery": c.drift_recovery,
                                   "step_max": c.drift_step_max_rad})
         self._telemetry_run = SLAVE_TANKS.run(
-            self.state, "monitor.out_j", "monitor.in_j", "damper", "has_prev", "scale",
-            "tank.level", "tank.initial", "tank.port", "tank.sent", "tank.received",
-            "tank.dissipated", "tank.min", "tank.max", "duplicates", "too_old", "drift_rad")
+            self.state, "monitor_out_j", "monitor_in_j", "damper", "has_prev", "scale",
+            "tank_level", "tank_initial", "tank_port", "tank_sent", "tank_received",
+            "tank_dissipated", "tank_min", "tank_max", "duplicates", "too_old", "drift_rad")
 
     def telemetry(self) -> dict[str, float]:
         """Values for SlaveTelemetry.passivity (all floats)."""
@@ -226,7 +227,7 @@ class SlaveTdpa(TdpaExchange, _Slave):
         c = config
         super().__init__(config, {"scale": 1.0, "recovery": c.drift_recovery,
                                   "step_max": c.drift_step_max_rad})
-        self._telemetry_run = SLAVE_TDPA.run(self.state, "monitor.out_j", "monitor.in_j",
+        self._telemetry_run = SLAVE_TDPA.run(self.state, "monitor_out_j", "monitor_in_j",
                                              "damper", "has_prev", "scale", "drift_rad")
 
     def telemetry(self) -> dict[str, float]:
@@ -245,7 +246,7 @@ class SlaveOff(NoExchange, _Slave):
 
     def __init__(self, config: PassivityConfig) -> None:
         super().__init__(config, {})
-        self._telemetry_run = SLAVE.run(self.state, "monitor.out_j", "monitor.in_j", "damper")
+        self._telemetry_run = SLAVE.run(self.state, "monitor_out_j", "monitor_in_j", "damper")
 
     def telemetry(self) -> dict[str, float]:
         """Values for SlaveTelemetry.passivity (all floats; γ is 1, no drift)."""

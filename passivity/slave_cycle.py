@@ -31,8 +31,8 @@ from passivity.status import Status
 from passivity.tank import tank_budget, tank_exchange, tank_receive
 from passivity.tdpa import admittance_scale, commit, deficit_j, observer_j
 
-S, ST, SD = SLAVE.at, SLAVE_TANKS.at, SLAVE_TDPA.at
-FLOW_SIZE, TANK_SIZE, OBSERVER_SIZE = FLOW.size, TANK.size, OBSERVER.size
+S, ST, SD = SLAVE, SLAVE_TANKS, SLAVE_TDPA
+FLOW_SIZE, TANK_SIZE, OBSERVER_SIZE = FLOW.SIZE, TANK.SIZE, OBSERVER.SIZE
 
 _VEC = "float64[::1]"
 #: the signature of the three cycle kernels (dq_req, q_ref, q, k_q, q_min, q_max, d_q, dt,

@@ -22,7 +22,7 @@ from mapping.jit import njit
 from passivity.layout import TANK
 
 _log = logging.getLogger(__name__)
-T = TANK.at
+T = TANK
 
 
 @njit(cache=True)
@@ -76,7 +76,7 @@ class EnergyTank:
 
     def __init__(self, initial_j: float, min_j: float, max_j: float,
                  s: np.ndarray | None = None) -> None:
-        """``s``: the TANK.size floats to keep the state in (a view into a larger array)."""
+        """``s``: the TANK.SIZE floats to keep the state in (a view into a larger array)."""
         if not 0.0 <= min_j <= initial_j <= max_j:
             raise ValueError(f"tank needs 0 <= H_min <= H(0) <= H_max, got {min_j}, "
                              f"{initial_j}, {max_j}")

@@ -56,9 +56,9 @@ from passivity.layout import FLOW, OBSERVER
 from passivity.ports import EnergyFlow, flow_add
 from passivity.scaling import scale_for_one
 
-O = OBSERVER.at
-E_OUT, E_IN = OBSERVER.index("flow.out_j"), OBSERVER.index("flow.in_j")  # requested port energy
-FLOW_SIZE = FLOW.size
+O = OBSERVER
+E_OUT, E_IN = OBSERVER.flow_out_j, OBSERVER.flow_in_j  # requested port energy
+FLOW_SIZE = FLOW.SIZE
 
 
 @njit(cache=True)
@@ -134,7 +134,7 @@ class TwoPortObserver:
 
     def __init__(self, initial_j: float = 0.0, s: np.ndarray | None = None,
                  loan_share: float = 1.0) -> None:
-        """``s``: the OBSERVER.size floats to keep the state in (a view into a larger array);
+        """``s``: the OBSERVER.SIZE floats to keep the state in (a view into a larger array);
         ``loan_share``: η ∈ (0, 1], the share of a loan the remote receives."""
         if not 0.0 < loan_share <= 1.0:
             raise ValueError(f"loan_share {loan_share} is outside (0, 1]")

@@ -1,7 +1,8 @@
 """Kernel state layouts (mapping/layout.py) and the device status codes (devices/status.py).
 
 Every layout of every kernel package tiles its array: fields contiguous from 0 to SIZE,
-never overlapping, nested layouts where their outer field is. The device kernels return
+never overlapping, nested layouts where their outer field is, and a passivity side's modes
+keep the side's head at its offsets. The device kernels return
 DeviceStatus values as plain ints (a boxed enum costs microseconds per step) and the faults
 raise the error they name.
 """
@@ -21,6 +22,7 @@ from devices.omega3 import kernel_array
 from devices.status import FIRST_FAULT, LABELS, LEG_OUT_OF_REACH, DeviceStatus
 from mapping.jit import KERNEL_PACKAGES, njit
 from mapping.layout import Layout, layout
+from passivity.layout import MASTER, MASTER_TANKS, MASTER_TDPA, SLAVE, SLAVE_TANKS, SLAVE_TDPA
 
 
 def _layouts() -> dict[str, Layout]:
@@ -62,6 +64,18 @@ def test_the_devices_declare_their_state_as_layouts():
     assert ds.mech == LAYOUTS["DP"].mech == 0  # the mechanism kernels read MX, MP at the front
     assert ds.finger == ds.motor + LAYOUTS["MF"].SIZE
     assert node.state_finger_target_v == node.state + ds.finger_target_v
+
+
+def test_the_passivity_layer_declares_its_state_as_layouts():
+    assert {"Flow", "Tank", "Observer", "Master", "MasterTanks", "MasterTdpa", "Slave",
+            "SlaveTanks", "SlaveTdpa"} <= set(LAYOUTS)
+    # a kernel shared by a side's modes reads the head's fields where each mode keeps them
+    for head, modes in ((MASTER, (MASTER_TANKS, MASTER_TDPA)), (SLAVE, (SLAVE_TANKS, SLAVE_TDPA))):
+        for mode in modes:
+            assert mode.fields[:len(head.fields)] == head.fields
+            assert all(getattr(mode, f) == getattr(head, f) for f in head._fields[:-1])
+    assert MASTER_TANKS.plans == MASTER_TANKS.SIZE  # the tail of the plans
+    assert MASTER_TANKS.tank_level == MASTER_TANKS.tank + LAYOUTS["Tank"].level
 
 
 @pytest.mark.parametrize("name", sorted(LAYOUTS))
