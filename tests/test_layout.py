@@ -1,7 +1,8 @@
 """Kernel state layouts (mapping/layout.py) and the device status codes (devices/status.py).
 
 Every layout of every kernel package tiles its array: fields contiguous from 0 to SIZE,
-never overlapping, nested layouts where their outer field is. The device kernels return
+never overlapping, nested layouts where their outer field is, and a passivity side's modes
+keep the side's head at its offsets. The device kernels return
 DeviceStatus values as plain ints (a boxed enum costs microseconds per step) and the faults
 raise the error they name.
 """
@@ -21,6 +22,7 @@ from devices.omega3 import kernel_array
 from devices.status import FIRST_FAULT, LABELS, LEG_OUT_OF_REACH, DeviceStatus
 from mapping.jit import KERNEL_PACKAGES, njit
 from mapping.layout import Layout, layout
+from passivity.layout import MASTER, MASTER_TANKS, MASTER_TDPA, SLAVE, SLAVE_TANKS, SLAVE_TDPA
 
 
 def _layouts() -> dict[str, Layout]:
@@ -64,6 +66,18 @@ def test_the_devices_declare_their_state_as_layouts():
     assert node.state_finger_target_v == node.state + ds.finger_target_v
 
 
+def test_the_passivity_layer_declares_its_state_as_layouts():
+    assert {"Flow", "Tank", "Observer", "Master", "MasterTanks", "MasterTdpa", "Slave",
+            "SlaveTanks", "SlaveTdpa"} <= set(LAYOUTS)
+    # a kernel shared by a side's modes reads the head's fields where each mode keeps them
+    for head, modes in ((MASTER, (MASTER_TANKS, MASTER_TDPA)), (SLAVE, (SLAVE_TANKS, SLAVE_TDPA))):
+        for mode in modes:
+            assert mode.fields[:len(head.fields)] == head.fields
+            assert all(getattr(mode, f) == getattr(head, f) for f in head._fields[:-1])
+    assert MASTER_TANKS.plans == MASTER_TANKS.SIZE  # the tail of the plans
+    assert MASTER_TANKS.tank_level == MASTER_TANKS.tank + LAYOUTS["Tank"].level
+
+
 @pytest.mark.parametrize("name", sorted(LAYOUTS))
 def test_every_layout_is_contiguous_and_never_overlaps(name):
     lay = LAYOUTS[name]
@@ -99,11 +113,45 @@ def test_pack_sets_every_element_exactly_once():
         lay.pack(a=1.0, b=(1, 2), c=3)
 
 
+def test_fields_by_name():
+    lay = layout("Lay", a=1, b=layout("Inner", c=1, d=2), e=1)
+    state = np.arange(float(lay.SIZE + 1))
+    assert (lay.offset("a"), lay.offset("b"), lay.offset("b_d"), lay.offset("e")) == (0, 1, 2, 4)
+    assert lay.view(state, "b_d").tolist() == [2.0, 3.0] and lay.view(state, "b").size == 3
+    lay.view(state, "b_d")[:] = -1.0  # a view
+    assert state[2:4].tolist() == [-1.0, -1.0]
+    assert lay.run(state, "a", "b_c").tolist() == [0.0, 1.0]
+    with pytest.raises(ValueError, match="not consecutive"):
+        lay.run(state, "a", "e")
+    with pytest.raises(ValueError, match="not consecutive"):
+        lay.run(state, "b_c", "b_d")  # b_d holds 2
+    with pytest.raises(ValueError, match="no field 'count'"):
+        lay.offset("count")
+    new = lay.new(2, {"a": 1.0, "b_d": (2.0, 3.0), "e": 4.0})
+    assert new.tolist() == [1.0, 0.0, 2.0, 3.0, 4.0, 0.0, 0.0]
+    assert lay.new().tolist() == [0.0] * lay.SIZE
+
+
+def test_extend_keeps_the_fields_and_a_tail_ends_a_layout():
+    head = layout("Head", a=1, b=layout("Inner", c=2))
+    mode = head.extend("Mode", d=1, plans=0)
+    assert type(mode).__name__ == "Mode" and mode.fields[:2] == head.fields
+    assert (mode.a, mode.b_c, mode.d, mode.plans, mode.SIZE) == (0, 1, 3, 4, 4)
+    assert mode.new(3)[mode.plans:].size == 3  # the tail: what follows SIZE
+    with pytest.raises(ValueError, match="ends in plans, a tail of any length"):
+        mode.extend("More", e=1)
+    with pytest.raises(ValueError, match=r"already has \['a'\]"):
+        head.extend("Again", a=1)
+
+
 def test_layout_rejects_what_cannot_be_a_field():
     with pytest.raises(ValueError, match="cannot name a field"):
         layout("Bad", SIZE=1)
     with pytest.raises(ValueError, match="cannot name a field"):
         layout("Bad", _hidden=1)
+    for method in ("offset", "view", "new", "run", "extend"):
+        with pytest.raises(ValueError, match="cannot name a field"):
+            layout("Bad", **{method: 1})
     with pytest.raises(ValueError, match="size >= 0"):
         layout("Bad", a=-1)
     with pytest.raises(ValueError, match="size >= 0"):
