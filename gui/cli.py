@@ -29,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--listen", metavar="ENDPOINT", action="append", default=[],
                         help="Zenoh endpoint to listen on (repeatable; default "
                              "tcp/127.0.0.1:0)")
+    parser.add_argument("--credentials", metavar="FILE", type=Path,
+                        help="with --session: the run's credentials file (0600), to join a "
+                             "run's router as the dashboard user")
     parser.add_argument("--screenshot", metavar="OUT.png", type=Path,
                         help="with --replay: save the window as a PNG and exit")
     parser.add_argument("--at", metavar="SECONDS", type=float,
@@ -93,12 +96,15 @@ def main(args: argparse.Namespace) -> int:
         window.seek(window.model.now if args.at is None else args.at)
     else:
         from gui.sources import ZenohSource
+        from teleop_app.bus.credentials import load as load_credentials
         from teleop_app.bus.zenoh_bus import ZenohConfig
 
+        auth = None if args.credentials is None else load_credentials(args.credentials,
+                                                                      "dashboard")
         try:
             source = ZenohSource(args.session, connect=args.connect,
                                  listen=args.listen or ZenohConfig.listen,
-                                 max_rate_hz=args.max_rate)
+                                 max_rate_hz=args.max_rate, auth=auth)
         except ValueError as exc:
             raise InputError(f"--session {args.session!r}: {exc}") from None
         model = DataModel(capacity=int(args.history * args.max_rate), max_rate_hz=None)

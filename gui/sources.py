@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 from contract import messages
 from gui.model import TokenBucket
+from teleop_app.bus.credentials import Credentials
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
 from teleop_app.recording import read_recording
 
@@ -43,11 +44,14 @@ class ZenohSource:
         connect: Sequence[str] = (),
         listen: Sequence[str] = ZenohConfig.listen,
         max_rate_hz: float | None = 250.0,
+        auth: Credentials | None = None,
     ) -> None:
         self._t0 = time.monotonic()
         self._bucket = TokenBucket(max_rate_hz)
         self._pending: list[Sample | Liveliness] = []
-        self.bus = ZenohBus(session, ZenohConfig(listen=tuple(listen), connect=tuple(connect)))
+        config = (ZenohConfig.client_of(tuple(connect), auth) if auth is not None
+                  else ZenohConfig(listen=tuple(listen), connect=tuple(connect)))
+        self.bus = ZenohBus(session, config)
         self.bus.subscribe_all(self._on_message)
         self.bus.watch_liveliness(lambda node, alive: self._pending.append(
             Liveliness(node, alive)))

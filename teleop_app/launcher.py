@@ -1,8 +1,11 @@
 """Realtime supervisor (``teleop run --realtime``): one OS process per node over Zenoh.
 
 1. Validate the scenario here (an invalid one never starts a process: InputError, exit 2).
-2. Open the launcher's Zenoh session, listening on a free loopback port: the hub every node
-   connects to (peers then mesh directly through gossip; no multicast scouting).
+2. Issue the run's credentials (teleop_app.bus.credentials: one user per process, a 0600
+   file in a private 0700 directory, removed at the end) and open the launcher's Zenoh
+   session as the run's router, listening on a free loopback port: the hub every node
+   connects to as an authenticated client (no multicast scouting). The router admits only
+   the run's users and lets each publish only under its own keys.
 3. Start ``teleop node ROLE ...`` per role (``ps`` shows which is which), each in its own
    process group with its log in ``DIR/logs/ROLE.log``; the recorder writes
    ``DIR/recording.mcap``. With ``dashboard=True`` also ``teleop dashboard --session``.
@@ -24,10 +27,12 @@ import contextlib
 import logging
 import os
 import secrets
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -36,8 +41,12 @@ from typing import IO, NamedTuple
 from contract.errors import ExitCode, InputError
 from contract.messages import LoopStats
 from contract.streams import RECORDER, ROLES, STEPPING_ROLES, stats_key
+from teleop_app.bus.credentials import access_control, issue
+from teleop_app.bus.credentials import load as load_credentials
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
 from teleop_app.faults import FAULT_TAIL_S, Fault
+from teleop_app.node_process import DEFAULT_RT_PRIORITY
+from teleop_app.rate_loop import ordinary_priority, realtime_priority
 from teleop_app.recording import RECORDING
 
 log = logging.getLogger(__name__)
@@ -78,11 +87,12 @@ def teleop_command() -> list[str]:
 
 def node_command(
     role: str, scenario_path: Path, overrides: Sequence[str], session: str, out_dir: Path,
-    connect: str,
+    connect: str, credentials: Path,
 ) -> list[str]:
     sets = [arg for item in overrides for arg in ("--set", item)]
     return [*teleop_command(), "node", role, "--scenario", str(scenario_path), "--session",
-            session, *sets, "--out", str(out_dir), "--connect", connect]
+            session, *sets, "--out", str(out_dir), "--connect", connect,
+            "--credentials", str(credentials)]
 
 
 class _Watch:
@@ -127,14 +137,18 @@ def run_realtime(
     on_started: Callable[[dict[str, subprocess.Popen]], None] | None = None,
     listen: str | None = None,
     remote_roles: Sequence[str] = (),
+    credentials: Path | None = None,
 ) -> RealtimeResult:
     """Run a scenario as one process per node; see the module docstring.
 
     ``listen`` is the launcher's Zenoh endpoint every node connects to (default: a free
     loopback port). ``remote_roles`` are started by hand elsewhere (``teleop node ROLE
     --connect <listen>``, e.g. the slave on another machine): the launcher waits for their
-    tokens and watches them like its own. ``on_started(processes)`` is called once the clock
-    has started (tests use it to look at or kill processes).
+    tokens and watches them like its own; they need the run's credentials, so a run with
+    remote roles takes a ``credentials`` file made beforehand (``teleop credentials``) and
+    copied to the other host (docs/security.md); otherwise fresh ones are issued and removed
+    at the end. ``on_started(processes)`` is called once the clock has started (tests use it
+    to look at or kill processes).
     """
     from teleop_app.scenario import load_scenario
 
@@ -146,13 +160,34 @@ def run_realtime(
         raise InputError(f"remote roles {unknown}: not roles of a run ({', '.join(ROLES)})")
     session = session or f"run{os.getpid()}x{secrets.token_hex(3)}"
     (out_dir / "logs").mkdir(parents=True, exist_ok=True)
+    if remote_roles and credentials is None:
+        raise InputError(f"remote roles {sorted(remote_roles)} need the run's credentials "
+                         "file on both hosts: make one with `teleop credentials --out FILE`")
     hub = listen or f"tcp/127.0.0.1:{free_loopback_port()}"
     watch = _Watch()
     procs: dict[str, subprocess.Popen] = {}
     logs: list[IO] = []
     wall0 = time.perf_counter()
     message = ""
-    bus = ZenohBus(session, ZenohConfig(listen=(hub,)))
+    private = None
+    if credentials is None:
+        private = Path(tempfile.mkdtemp(prefix="teleop-credentials-"))  # 0700
+        credentials = issue(private)
+    try:
+        auth = load_credentials(Path(credentials), "launcher")
+        # every message of the run crosses the router: its Zenoh threads run at the nodes'
+        # realtime priority (they inherit it), the launcher's own thread and the nodes it
+        # starts do not
+        realtime_priority(DEFAULT_RT_PRIORITY)
+        try:
+            bus = ZenohBus(session, ZenohConfig(listen=(hub,), mode="router", auth=auth,
+                                                acl=access_control(session)))
+        finally:
+            ordinary_priority()
+    except BaseException:
+        if private is not None:
+            shutil.rmtree(private, ignore_errors=True)
+        raise
     try:
         bus.watch_liveliness(watch.on_liveliness)
         for role in STEPPING_ROLES:
@@ -160,12 +195,14 @@ def run_realtime(
         bus.declare_alive("launcher")
         for role in (r for r in START_ORDER if r not in remote_roles):
             procs[role] = _spawn(
-                node_command(role, scenario_path, overrides, session, out_dir, hub),
+                node_command(role, scenario_path, overrides, session, out_dir, hub,
+                             credentials),
                 out_dir / "logs" / f"{role}.log", logs,
             )
         if dashboard:
             procs["dashboard"] = _spawn(
-                [*teleop_command(), "dashboard", "--session", session, "--connect", hub],
+                [*teleop_command(), "dashboard", "--session", session, "--connect", hub,
+                 "--credentials", str(credentials)],
                 out_dir / "logs" / "dashboard.log", logs,
             )
         try:
@@ -187,6 +224,8 @@ def run_realtime(
         bus.close()
         for f in logs:
             f.close()
+        if private is not None:
+            shutil.rmtree(private, ignore_errors=True)
     if watch.fault is not None:
         code, message = ExitCode.FAULT, f"runtime fault: {watch.fault}"
     elif message:

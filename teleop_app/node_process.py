@@ -1,14 +1,17 @@
 """``teleop node ROLE``: one realtime process of a run (what the launcher starts per node).
 
     teleop node slave --scenario S.toml --session NAME [--set k=v ...] [--out DIR]
-                      [--listen EP ...] [--connect EP ...] [--rt-priority N]
+                      [--connect EP ...] [--credentials FILE] [--listen EP ...]
+                      [--rt-priority N]
 
 ROLE is a stepping node (``thumb``, ``index``, ``master``, ``slave``: built by
 ``teleop_app.system.build_node``) or ``recorder`` (writes ``DIR/recording.mcap``). A process:
 opens its Zenoh session, subscribes, listens for the start, declares its liveliness token,
 waits for the launcher's shared start time, then steps its node in a ``RateLoop`` until the
 scenario's end, Ctrl-C/SIGTERM, or the launcher's token disappearing. Its session is closed
-on every exit path.
+on every exit path. With ``--credentials`` (what the launcher passes) it is a Zenoh client
+of the launcher's router, authenticated as its role (teleop_app.bus.credentials); without,
+a peer.
 
 Each cycle ``k`` (at ``t_k = phase + k / rate`` on the run clock, see ``loop_phase_s``): poll
 the bus (decode, impairment of the master <-> slave streams), read the inbox (staleness ->
@@ -41,6 +44,7 @@ from contract.messages import Message
 from contract.node import Node
 from contract.streams import ROLES, TRACE, TRACE_END, stats_key
 from contract.streams import key as stream_key
+from teleop_app.bus.credentials import load as load_credentials
 from teleop_app.bus.inbox import Inbox
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
 from teleop_app.rate_loop import (
@@ -289,6 +293,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Zenoh listen endpoint (default tcp/127.0.0.1:0)")
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                         help="Zenoh endpoint to connect to, e.g. the launcher's")
+    parser.add_argument("--credentials", type=Path, default=None, metavar="FILE",
+                        help="the run's credentials (0600; the launcher passes them): the "
+                             "node joins the launcher's router as the user of its role")
     parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
                         help=f"SCHED_FIFO priority (default {DEFAULT_RT_PRIORITY}, recorder "
                              f"{RT_PRIORITY['recorder']}; 0 = ordinary process)")
@@ -300,8 +307,12 @@ def main(args: argparse.Namespace) -> int:
     root = logging.getLogger()
     root.setLevel(min(root.level, logging.INFO))  # a node's few INFO lines go to its log
     scenario = load_scenario(args.scenario, args.set)
-    default = ZenohConfig()
-    zconf = ZenohConfig(listen=tuple(args.listen) or default.listen, connect=tuple(args.connect))
+    if args.credentials is not None:
+        zconf = ZenohConfig.client_of(tuple(args.connect), load_credentials(args.credentials,
+                                                                            args.role))
+    else:
+        zconf = ZenohConfig(listen=tuple(args.listen) or ZenohConfig.listen,
+                            connect=tuple(args.connect))
     stop = StopFlag()
     stop.install()
     priority = args.rt_priority

@@ -29,6 +29,7 @@ import zenoh
 from contract.messages import DecodeError, Message, decode
 from contract.streams import BY_KEY, IMPAIRED
 from teleop_app.bus.base import Bus, DelayLine, Handler
+from teleop_app.bus.credentials import Credentials
 from teleop_app.impairment import Impairment, NetworkConfig
 
 log = logging.getLogger(__name__)
@@ -45,23 +46,45 @@ class ZenohConfig:
     """Where a process listens and whom it connects to; loopback, no multicast by default.
 
     ``lease_ms`` is the transport lease: a frozen (not killed) peer is seen as gone after it
-    (Zenoh's default is 10 s); a killed one is seen at once.
+    (Zenoh's default is 10 s); a killed one is seen at once. ``mode`` is Zenoh's (``peer``,
+    ``router`` or ``client``); with ``auth`` the process authenticates as that user, a router
+    also checks every link against the credentials' dictionary and applies ``acl`` (Zenoh's
+    access-control section, teleop_app.bus.credentials). A client does not listen.
     """
 
     listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
     lease_ms: int = 1000
+    mode: str = "peer"
+    auth: Credentials | None = None
+    acl: dict | None = None
 
     def to_zenoh(self) -> zenoh.Config:
         conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
-        conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        conf.insert_json5("mode", json.dumps(self.mode))
+        listen = [] if self.mode == "client" else list(self.listen)
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
         conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         conf.insert_json5("transport/link/tx/lease", str(int(self.lease_ms)))
         conf.insert_json5("transport/link/tx/keep_alive", "4")
+        if self.auth is not None:
+            usrpwd = {"user": self.auth.user, "password": self.auth.password}
+            if self.mode != "client":
+                usrpwd["dictionary_file"] = str(self.auth.dictionary)
+            conf.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd))
+        if self.acl is not None:
+            conf.insert_json5("access_control", json.dumps(self.acl))
         return conf
+
+    @classmethod
+    def client_of(cls, connect: tuple[str, ...], auth: Credentials | None) -> ZenohConfig:
+        """A process of a run: a client of the launcher's router with ``auth``; without
+        credentials, a peer (a bus of a test, or a run that was started without them)."""
+        if auth is None:
+            return cls(connect=connect)
+        return cls(listen=(), connect=connect, mode="client", auth=auth)
 
 
 def _prefix(session: str) -> str:

@@ -1,0 +1,90 @@
+"""Per-run credentials and access control of the Zenoh link (docs/security.md).
+
+A realtime run issues fresh credentials: one user per process (every role, the launcher, the
+dashboard), each with a random password, written as Zenoh's user–password dictionary
+(``user:password`` lines) to a file only its owner may read (0600, in a 0700 directory).
+Processes get the file's *path* (never a password) and read their own line. The launcher's
+session is the run's Zenoh router: it holds the dictionary, so a process without valid
+credentials cannot open a link to it, and its access control lets each user publish only
+under its own keys (``teleop/<session>/<user>`` and below) while every user may subscribe to
+the session. The nodes are Zenoh clients of that router: they do not listen, so there is no
+other way in.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import stat
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from contract.errors import InputError
+from contract.streams import ROLES
+
+#: the users of a run: every process role, the launcher and the dashboard
+USERS: tuple[str, ...] = (*ROLES, "launcher", "dashboard")
+FILE_NAME = "credentials"
+
+
+class Credentials(NamedTuple):
+    """One process's user and password, and the dictionary file they came from."""
+
+    user: str
+    password: str
+    dictionary: Path
+
+
+def issue(directory: Path, users: Sequence[str] = USERS) -> Path:
+    """Write fresh credentials for ``users`` to ``directory``/credentials (0600; the directory
+    is made 0700 if it does not exist) and return the file's path."""
+    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    path = directory / FILE_NAME
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.writelines(f"{user}:{secrets.token_urlsafe(24)}\n" for user in users)
+    return path
+
+
+def load(path: Path, user: str) -> Credentials:
+    """``user``'s credentials from the dictionary at ``path``; InputError when the file is
+    missing, readable by others than its owner, or has no line for ``user``."""
+    try:
+        mode = path.stat().st_mode
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"--credentials {path}: {exc.strerror or exc}") from None
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise InputError(f"--credentials {path}: readable by others (mode "
+                         f"{stat.S_IMODE(mode):o}); it must be 0600")
+    for line in text.splitlines():
+        name, sep, password = line.partition(":")
+        if sep and name == user and password:
+            return Credentials(user, password, path)
+    raise InputError(f"--credentials {path}: no credentials for {user!r}")
+
+
+def access_control(session: str, users: Sequence[str] = USERS) -> dict[str, Any]:
+    """Zenoh's access-control section for the router of ``session``: default deny; every
+    user may subscribe to (and query) the session's keys and receive them; each user may put
+    and declare liveliness only on ``teleop/<session>/<user>`` and below."""
+    prefix = f"teleop/{session}/"
+    rules: list[dict[str, Any]] = [
+        {"id": "read", "permission": "allow", "flows": ["ingress", "egress"],
+         "messages": ["declare_subscriber", "declare_liveliness_subscriber",
+                      "liveliness_query", "query", "reply"],
+         "key_exprs": [prefix + "**"]},
+        {"id": "deliver", "permission": "allow", "flows": ["egress"],
+         "messages": ["put", "delete", "liveliness_token"], "key_exprs": [prefix + "**"]},
+    ]
+    subjects, policies = [], []
+    for user in users:
+        rules.append({"id": f"publish {user}", "permission": "allow", "flows": ["ingress"],
+                      "messages": ["put", "delete", "liveliness_token"],
+                      "key_exprs": [prefix + user, prefix + user + "/**"]})
+        subjects.append({"id": f"user {user}", "usernames": [user]})
+        policies.append({"rules": ["read", "deliver", f"publish {user}"],
+                         "subjects": [f"user {user}"]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}
