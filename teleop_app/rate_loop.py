@@ -31,6 +31,7 @@ log = logging.getLogger(__name__)
 
 LATE_S = 1e-3
 MAX_BEHIND_S = 0.05
+WAIT_CHUNK_S = 0.1  # the longest sleep between two looks at stop() before a tick
 _BIN_S = 1e-5
 _N_BINS = 5000  # 50 ms; anything longer lands in the last bin (the max is kept exactly)
 
@@ -161,6 +162,11 @@ class RateLoop:
         while k < self.n_cycles and not stop():
             target = t0 + k * period
             remaining = target - clock()
+            while remaining > WAIT_CHUNK_S:  # a long wait (the start) still hears stop()
+                sleep(WAIT_CHUNK_S)
+                if stop():
+                    return ran
+                remaining = target - clock()
             if remaining > self.spin_s:
                 sleep(remaining - self.spin_s)
             while clock() < target:

@@ -36,6 +36,9 @@ log = logging.getLogger(__name__)
 
 _ORIGINS_KEPT = 256  # trace origins remembered per stream (covers any delay line)
 _QUEUE = 1 << 16  # samples a subscriber's channel holds before Zenoh waits
+#: a start announcement is accepted only this close to now (the launcher announces 0.3 s
+#: ahead; two hosts' clocks must agree to within it)
+START_WINDOW_S = 5.0
 
 LivelinessHandler = Callable[[str, bool], None]
 """``handler(node, alive)`` for every liveliness token that appears or disappears."""
@@ -240,10 +243,17 @@ class ZenohBus(Bus):
 
     def _on_start(self, sample: zenoh.Sample) -> None:
         try:
-            self._t0_epoch = float(json.loads(sample.payload.to_bytes())["t0_epoch"])
-            self._started.set()
+            t0_epoch = float(json.loads(sample.payload.to_bytes())["t0_epoch"])
         except (ValueError, KeyError, TypeError):
             log.warning("ignored a malformed start announcement")
+            return
+        offset = t0_epoch - time.time()
+        if not -START_WINDOW_S <= offset <= START_WINDOW_S:  # also NaN
+            log.warning("refused a start announcement %.3g s from now (the window is ±%g s)",
+                        offset, START_WINDOW_S)
+            return
+        self._t0_epoch = t0_epoch
+        self._started.set()
 
     def wait_start(self, timeout_s: float, stop: Callable[[], bool]) -> float | None:
         """Block until the launcher's start time (epoch s) arrives; None on timeout/``stop()``."""
