@@ -49,7 +49,10 @@ class ZenohConfig:
     """Where a process listens and whom it connects to; loopback, no multicast by default.
 
     ``lease_ms`` is the transport lease: a frozen (not killed) peer is seen as gone after it
-    (Zenoh's default is 10 s); a killed one is seen at once. ``mode`` is Zenoh's (``peer``,
+    (Zenoh's default is 10 s); a killed one is seen at once (its link closes). 5 s: a process
+    starved for a second on a busy host (two runs on two cores starved the recorder's
+    keep-alives past a 1 s lease) keeps its token; a frozen stepping node is caught sooner
+    by its streams' staleness (teleop_app.faults). ``mode`` is Zenoh's (``peer``,
     ``router`` or ``client``); with ``auth`` the process authenticates as that user, a router
     also checks every link against the credentials' dictionary and applies ``acl`` (Zenoh's
     access-control section, teleop_app.bus.credentials). A client does not listen.
@@ -58,7 +61,7 @@ class ZenohConfig:
     listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
-    lease_ms: int = 1000
+    lease_ms: int = 5000
     mode: str = "peer"
     auth: Credentials | None = None
     acl: dict | None = None
