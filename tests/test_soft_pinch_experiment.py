@@ -142,10 +142,31 @@ def test_the_object_angle_converges_to_theta_d():
 
 
 @pytest.mark.xfail(strict=True, reason="measured 0.273 s (first reached at 0.155 s, 10 % "
-                   "overshoot): docs/soft_pinch.md, 'Against the paper'")
+                   "overshoot); no choice of r, q0, θ_d, ξ̄ reaches 0.12 s: docs/soft_pinch.md, "
+                   "'The free parameters against the paper's two figures'")
 def test_the_object_angle_reaches_theta_d_within_0_12_s(trace_1khz):
     """Paper: θ converges to θ_d in 0.12 s (Fig. 4); here within 5 %."""
     assert summarize(trace_1khz, GAINS).angle_settle_s <= 0.12
+
+
+def test_the_rotation_loop_is_one_damped_degree_of_freedom(trace_1khz):
+    """At the start the stiff tips (Δx fixed) and the rolling constraints (eq. 3) leave one
+    motion V of (q_1, q_2, x, y, θ); along it eq. 13 is the spring (w_1 + w_2)K_θ with the
+    joint damping c Σ(dq_i/dθ)² on the inertia Vᵀ M V per unit θ. That second-order loop
+    predicts the measured overshoot and peak time (docs/soft_pinch.md, 'The free parameters
+    against the paper's two figures': why no choice of the free values reaches 0.12 s)."""
+    sim = PinchSim()
+    v = np.linalg.svd(np.vstack([sim.B, sim.A]))[2][-1]
+    v = v / v[4]  # per radian of θ
+    inertia = v @ np.diag([6.66e-6, 6.66e-6, 0.03, 0.03, 7.5e-6]) @ v
+    k = GAINS.k_theta * sim.geometry.half_width.sum()
+    zeta = GAINS.damping * (v[0] ** 2 + v[1] ** 2) / (2.0 * math.sqrt(k * inertia))
+    w_d = math.sqrt(k / inertia) * math.sqrt(1.0 - zeta * zeta)
+    overshoot = math.exp(-zeta * math.pi / math.sqrt(1.0 - zeta * zeta))  # 10.0 %
+    theta = trace_1khz.pose[:, 2]
+    assert theta.max() / GAINS.theta_d - 1.0 == pytest.approx(overshoot, abs=0.01)  # 9.6 %
+    t_peak = float(trace_1khz.t[np.argmax(theta)])  # 0.211 s
+    assert t_peak == pytest.approx(GAINS.t_switch + math.pi / w_d, abs=0.005)
 
 
 def test_settle_time_can_fail():
