@@ -221,3 +221,26 @@ def test_a_frozen_master_is_ridden_through_briefly_and_a_fault_when_longer(tmp_p
     # there was a force to zero (on a loaded host the master may have been fading and ramping
     # back in before the freeze, so no size is asserted)
     assert max(f for t, f in f_thumb if frozen_from - 0.2 < t < frozen_from) > 0.0, seen
+
+
+@pytest.mark.slow
+def test_two_concurrent_runs_both_finish(tmp_path):
+    """Two realtime runs at once on this machine (ten node processes on two cores): both
+    finish, each with its own session; their timing may suffer (exit 1), but no process
+    that is alive is taken for dead (exit 3 "liveliness lost")."""
+    results = {}
+
+    def one(name):
+        results[name] = run_realtime(SCENARIO, ["scenario.duration_s=3", *SETTINGS],
+                                     tmp_path / name)
+
+    threads = [threading.Thread(target=one, args=(n,)) for n in ("a", "b")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert results["a"].session != results["b"].session
+    for name, result in results.items():
+        assert result.exit_code in (0, 1), f"{name}: {_diagnosis(result, tmp_path / name)}"
+        assert _session_processes(result.session) == []
+        assert _streams(result.recording).get("master/force_thumb"), name
