@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "tcp/127.0.0.1:0)")
     parser.add_argument("--credentials", metavar="FILE", type=Path,
                         help="with --session: the run's credentials file (0600), to join a "
-                             "run's router as the dashboard user")
+                             "run as the dashboard user")
     parser.add_argument("--screenshot", metavar="OUT.png", type=Path,
                         help="with --replay: save the window as a PNG and exit")
     parser.add_argument("--at", metavar="SECONDS", type=float,

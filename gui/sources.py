@@ -49,9 +49,8 @@ class ZenohSource:
         self._t0 = time.monotonic()
         self._bucket = TokenBucket(max_rate_hz)
         self._pending: list[Sample | Liveliness] = []
-        config = (ZenohConfig.client_of(tuple(connect), auth) if auth is not None
-                  else ZenohConfig(listen=tuple(listen), connect=tuple(connect)))
-        self.bus = ZenohBus(session, config)
+        self.bus = ZenohBus(session, ZenohConfig.of_run(session, auth, tuple(listen),
+                                                        tuple(connect)))
         self.bus.subscribe_all(self._on_message)
         self.bus.watch_liveliness(lambda node, alive: self._pending.append(
             Liveliness(node, alive)))

@@ -3,9 +3,9 @@
 1. Validate the scenario here (an invalid one never starts a process: InputError, exit 2).
 2. Issue the run's credentials (teleop_app.bus.credentials: one user per process, a 0600
    file in a private 0700 directory, removed at the end) and open the launcher's Zenoh
-   session as the run's router, listening on a free loopback port: the hub every node
-   connects to as an authenticated client (no multicast scouting). The router admits only
-   the run's users and lets each publish only under its own keys.
+   session, listening on a free loopback port: the hub every node connects to (peers then
+   mesh directly through gossip; no multicast scouting). Every link is authenticated
+   against the credentials, and a user's messages under another user's keys are dropped.
 3. Start ``teleop node ROLE ...`` per role (``ps`` shows which is which), each in its own
    process group with its log in ``DIR/logs/ROLE.log``; the recorder writes
    ``DIR/recording.mcap``. With ``dashboard=True`` also ``teleop dashboard --session``.
@@ -41,12 +41,10 @@ from typing import IO, NamedTuple
 from contract.errors import ExitCode, InputError
 from contract.messages import LoopStats
 from contract.streams import RECORDER, ROLES, STEPPING_ROLES, stats_key
-from teleop_app.bus.credentials import access_control, issue
+from teleop_app.bus.credentials import issue
 from teleop_app.bus.credentials import load as load_credentials
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
 from teleop_app.faults import FAULT_TAIL_S, Fault
-from teleop_app.node_process import DEFAULT_RT_PRIORITY
-from teleop_app.rate_loop import ordinary_priority, realtime_priority
 from teleop_app.recording import RECORDING
 
 log = logging.getLogger(__name__)
@@ -175,15 +173,7 @@ def run_realtime(
         credentials = issue(private)
     try:
         auth = load_credentials(Path(credentials), "launcher")
-        # every message of the run crosses the router: its Zenoh threads run at the nodes'
-        # realtime priority (they inherit it), the launcher's own thread and the nodes it
-        # starts do not
-        realtime_priority(DEFAULT_RT_PRIORITY)
-        try:
-            bus = ZenohBus(session, ZenohConfig(listen=(hub,), mode="router", auth=auth,
-                                                acl=access_control(session)))
-        finally:
-            ordinary_priority()
+        bus = ZenohBus(session, ZenohConfig.of_run(session, auth, listen=(hub,)))
     except BaseException:
         if private is not None:
             shutil.rmtree(private, ignore_errors=True)

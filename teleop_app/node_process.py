@@ -9,9 +9,8 @@ ROLE is a stepping node (``thumb``, ``index``, ``master``, ``slave``: built by
 opens its Zenoh session, subscribes, listens for the start, declares its liveliness token,
 waits for the launcher's shared start time, then steps its node in a ``RateLoop`` until the
 scenario's end, Ctrl-C/SIGTERM, or the launcher's token disappearing. Its session is closed
-on every exit path. With ``--credentials`` (what the launcher passes) it is a Zenoh client
-of the launcher's router, authenticated as its role (teleop_app.bus.credentials); without,
-a peer.
+on every exit path. With ``--credentials`` (what the launcher passes) it joins the run
+authenticated as its role (teleop_app.bus.credentials); without, as an open peer.
 
 Each cycle ``k`` (at ``t_k = phase + k / rate`` on the run clock, see ``loop_phase_s``): poll
 the bus (decode, impairment of the master <-> slave streams), read the inbox (staleness ->
@@ -63,6 +62,7 @@ log = logging.getLogger(__name__)
 START_TIMEOUT_S = 120.0
 STATS_EVERY_S = 1.0
 RT_PRIORITY = {"recorder": 5}  # SCHED_FIFO priority of the Zenoh threads by role
+WRITER_RT_PRIORITY = 1  # the recorder's decoding and writing thread
 DEFAULT_RT_PRIORITY = 10
 #: the rate loop's priority above its Zenoh threads: the master station's loop (the paper's
 #: f_m, timing targets in docs/runtime.md) wins the CPU over the other loops when they collide
@@ -237,8 +237,11 @@ def run_recorder(
     clock = RunClock()
     bus = ZenohBus(session, zconf)
     # Zenoh's receive threads keep the priority they inherited (nothing is lost under load);
-    # decoding and writing, a third of a core, must not eat the realtime budget of the loops
-    ordinary_priority()
+    # decoding and writing, a third of a core, run below every loop and Zenoh thread of the
+    # run (they never take the loops' budget) but above ordinary processes: as an ordinary
+    # thread it was starved by the run's realtime threads and fell behind by seconds
+    if not realtime_priority(WRITER_RT_PRIORITY):
+        ordinary_priority()
     recorder = McapRecorder(out_dir / RECORDING, recording_metadata(scenario, "realtime"))
     try:
         # log time = this message's own receipt time: one poll may drain a long batch
@@ -295,7 +298,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Zenoh endpoint to connect to, e.g. the launcher's")
     parser.add_argument("--credentials", type=Path, default=None, metavar="FILE",
                         help="the run's credentials (0600; the launcher passes them): the "
-                             "node joins the launcher's router as the user of its role")
+                             "node joins the run as the user of its role")
     parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
                         help=f"SCHED_FIFO priority (default {DEFAULT_RT_PRIORITY}, recorder "
                              f"{RT_PRIORITY['recorder']}; 0 = ordinary process)")
@@ -307,12 +310,9 @@ def main(args: argparse.Namespace) -> int:
     root = logging.getLogger()
     root.setLevel(min(root.level, logging.INFO))  # a node's few INFO lines go to its log
     scenario = load_scenario(args.scenario, args.set)
-    if args.credentials is not None:
-        zconf = ZenohConfig.client_of(tuple(args.connect), load_credentials(args.credentials,
-                                                                            args.role))
-    else:
-        zconf = ZenohConfig(listen=tuple(args.listen) or ZenohConfig.listen,
-                            connect=tuple(args.connect))
+    auth = None if args.credentials is None else load_credentials(args.credentials, args.role)
+    zconf = ZenohConfig.of_run(args.session, auth, tuple(args.listen) or ZenohConfig.listen,
+                               tuple(args.connect))
     stop = StopFlag()
     stop.install()
     priority = args.rt_priority

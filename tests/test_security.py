@@ -2,9 +2,9 @@
 
 - credentials: a fresh 0600 file in a 0700 directory, one random password per user, never on
   a command line; a file others may read, or without the user's line, is an input error;
-- the router's authentication and access control on real Zenoh sessions: a client without
-  credentials cannot open a session, a peer without them connected to the hub sees nothing
-  and delivers nothing, and an authenticated user cannot publish under another's keys;
+- authentication and access control on real Zenoh sessions: a client without credentials
+  cannot open a session, a peer without them connected to the hub sees nothing and delivers
+  nothing, and an authenticated user cannot publish under another's keys;
 - an intruder against a realtime run (it knows the hub's endpoint and the session name, as
   anyone reading ``ps`` does): it sees none of the run's keys, its forged 12 N force commands
   and object commands reach nobody, and the run ends 0 with the forces it would have had.
@@ -24,7 +24,7 @@ import zenoh
 
 from contract.errors import InputError
 from contract.messages import ForceCommand, ObjectCommand
-from teleop_app.bus.credentials import USERS, access_control, issue, load
+from teleop_app.bus.credentials import USERS, issue, load
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
 from teleop_app.launcher import free_loopback_port, node_command, run_realtime
 from teleop_app.recording import read_recording
@@ -61,12 +61,6 @@ def test_bad_credentials_are_input_errors(tmp_path):
         load(tmp_path / "missing", "master")
 
 
-def _router(path: Path, session: str, hub: str) -> ZenohBus:
-    return ZenohBus(session, ZenohConfig(listen=(hub,), mode="router",
-                                         auth=load(path, "launcher"),
-                                         acl=access_control(session)))
-
-
 def _wait(predicate, timeout_s: float = 3.0) -> bool:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -76,13 +70,19 @@ def _wait(predicate, timeout_s: float = 3.0) -> bool:
     return predicate()
 
 
-def test_the_router_admits_the_run_and_each_user_publishes_only_its_keys(tmp_path):
-    session, hub = "sec", f"tcp/127.0.0.1:{free_loopback_port()}"
+def test_only_the_runs_users_join_and_each_publishes_only_its_keys(tmp_path):
+    session = "sec"
+    hub, slave_ep = (f"tcp/127.0.0.1:{free_loopback_port()}" for _ in range(2))
     path = issue(tmp_path / "run")
-    router = _router(path, session, hub)
-    master = ZenohBus(session, ZenohConfig.client_of((hub,), load(path, "master")))
-    recorder = ZenohBus(session, ZenohConfig.client_of((hub,), load(path, "recorder")))
-    slave = ZenohBus(session, ZenohConfig.client_of((hub,), load(path, "slave")))
+
+    def peer(user: str, **endpoints) -> ZenohBus:
+        return ZenohBus(session, ZenohConfig.of_run(session, load(path, user), **endpoints))
+
+    launcher = peer("launcher", listen=(hub,))
+    slave = peer("slave", listen=(slave_ep,), connect=(hub,))
+    # both open their links to the slave, which so knows who they are
+    master = peer("master", connect=(slave_ep,))
+    recorder = peer("recorder", connect=(slave_ep,))
     got: list[tuple[str, object]] = []
     slave.subscribe("master/object_cmd", lambda k, m, t: got.append((k, m)))
     slave.subscribe("master/force_thumb", lambda k, m, t: got.append((k, m)))
@@ -93,7 +93,7 @@ def test_the_router_admits_the_run_and_each_user_publishes_only_its_keys(tmp_pat
     try:
         # a client without credentials cannot open a session at all
         with pytest.raises(zenoh.ZError):
-            zenoh.open(ZenohConfig(listen=(), connect=(hub,), mode="client").to_zenoh())
+            zenoh.open(ZenohConfig(connect=(hub,), mode="client").to_zenoh())
         time.sleep(0.5)  # subscriptions propagate
         forged = ForceCommand(f_Nm=[12.0, 0.0, 0.0], seq=10**6, stamp=0.0)
         for i in range(20):
@@ -112,7 +112,7 @@ def test_the_router_admits_the_run_and_each_user_publishes_only_its_keys(tmp_pat
     finally:
         tap.undeclare()
         intruder.close()
-        for bus in (slave, recorder, master, router):
+        for bus in (recorder, master, slave, launcher):
             bus.close()
 
 

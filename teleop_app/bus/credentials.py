@@ -3,12 +3,11 @@
 A realtime run issues fresh credentials: one user per process (every role, the launcher, the
 dashboard), each with a random password, written as Zenoh's user–password dictionary
 (``user:password`` lines) to a file only its owner may read (0600, in a 0700 directory).
-Processes get the file's *path* (never a password) and read their own line. The launcher's
-session is the run's Zenoh router: it holds the dictionary, so a process without valid
-credentials cannot open a link to it, and its access control lets each user publish only
-under its own keys (``teleop/<session>/<user>`` and below) while every user may subscribe to
-the session. The nodes are Zenoh clients of that router: they do not listen, so there is no
-other way in.
+Processes get the file's *path* (never a password) and read their own line. Every process
+of the run is a Zenoh peer that holds the dictionary: it accepts a link only from a user in it,
+so a process without valid credentials cannot join (it can connect to nobody, and nobody of
+the run connects to it); and its access control drops what a user publishes under another
+user's keys (``teleop/<session>/<user>`` and below belong to ``user``).
 """
 
 from __future__ import annotations
@@ -66,25 +65,21 @@ def load(path: Path, user: str) -> Credentials:
 
 
 def access_control(session: str, users: Sequence[str] = USERS) -> dict[str, Any]:
-    """Zenoh's access-control section for the router of ``session``: default deny; every
-    user may subscribe to (and query) the session's keys and receive them; each user may put
-    and declare liveliness only on ``teleop/<session>/<user>`` and below."""
+    """Zenoh's access-control section of a run's process: a message that user ``u`` puts (or a
+    liveliness token it declares) under another user's keys ``teleop/<session>/<v>/**`` is
+    dropped on arrival; everything else is allowed (the link itself is authenticated).
+
+    Zenoh knows the remote's user on the links it accepted (the opener authenticates to the
+    acceptor, not the other way round), so each process checks what arrives on the links
+    others opened to it (docs/security.md)."""
     prefix = f"teleop/{session}/"
-    rules: list[dict[str, Any]] = [
-        {"id": "read", "permission": "allow", "flows": ["ingress", "egress"],
-         "messages": ["declare_subscriber", "declare_liveliness_subscriber",
-                      "liveliness_query", "query", "reply"],
-         "key_exprs": [prefix + "**"]},
-        {"id": "deliver", "permission": "allow", "flows": ["egress"],
-         "messages": ["put", "delete", "liveliness_token"], "key_exprs": [prefix + "**"]},
-    ]
-    subjects, policies = [], []
+    rules, subjects, policies = [], [], []
     for user in users:
-        rules.append({"id": f"publish {user}", "permission": "allow", "flows": ["ingress"],
+        others = [v for v in users if v != user]
+        rules.append({"id": f"not as {user}", "permission": "deny", "flows": ["ingress"],
                       "messages": ["put", "delete", "liveliness_token"],
-                      "key_exprs": [prefix + user, prefix + user + "/**"]})
+                      "key_exprs": [k for v in others for k in (prefix + v, prefix + v + "/**")]})
         subjects.append({"id": f"user {user}", "usernames": [user]})
-        policies.append({"rules": ["read", "deliver", f"publish {user}"],
-                         "subjects": [f"user {user}"]})
-    return {"enabled": True, "default_permission": "deny", "rules": rules,
+        policies.append({"rules": [f"not as {user}"], "subjects": [f"user {user}"]})
+    return {"enabled": True, "default_permission": "allow", "rules": rules,
             "subjects": subjects, "policies": policies}

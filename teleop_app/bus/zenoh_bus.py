@@ -29,7 +29,7 @@ import zenoh
 from contract.messages import DecodeError, Message, decode
 from contract.streams import BY_KEY, IMPAIRED
 from teleop_app.bus.base import Bus, DelayLine, Handler
-from teleop_app.bus.credentials import Credentials
+from teleop_app.bus.credentials import Credentials, access_control
 from teleop_app.impairment import Impairment, NetworkConfig
 
 log = logging.getLogger(__name__)
@@ -52,10 +52,10 @@ class ZenohConfig:
     (Zenoh's default is 10 s); a killed one is seen at once (its link closes). 5 s: a process
     starved for a second on a busy host (two runs on two cores starved the recorder's
     keep-alives past a 1 s lease) keeps its token; a frozen stepping node is caught sooner
-    by its streams' staleness (teleop_app.faults). ``mode`` is Zenoh's (``peer``,
-    ``router`` or ``client``); with ``auth`` the process authenticates as that user, a router
-    also checks every link against the credentials' dictionary and applies ``acl`` (Zenoh's
-    access-control section, teleop_app.bus.credentials). A client does not listen.
+    by its streams' staleness (teleop_app.faults). ``mode`` is Zenoh's (``peer`` or
+    ``client``, which does not listen); with ``auth`` the process authenticates as that user
+    and a peer accepts links only from the users of the credentials' dictionary; ``acl`` is
+    Zenoh's access-control section (teleop_app.bus.credentials).
     """
 
     listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
@@ -85,12 +85,14 @@ class ZenohConfig:
         return conf
 
     @classmethod
-    def client_of(cls, connect: tuple[str, ...], auth: Credentials | None) -> ZenohConfig:
-        """A process of a run: a client of the launcher's router with ``auth``; without
-        credentials, a peer (a bus of a test, or a run that was started without them)."""
+    def of_run(cls, session: str, auth: Credentials | None,
+               listen: tuple[str, ...] = ("tcp/127.0.0.1:0",),
+               connect: tuple[str, ...] = ()) -> ZenohConfig:
+        """A process of a run: a peer authenticated as ``auth``'s user, with the run's access
+        control; without credentials, an open peer (a bus of a test)."""
         if auth is None:
-            return cls(connect=connect)
-        return cls(listen=(), connect=connect, mode="client", auth=auth)
+            return cls(listen=listen, connect=connect)
+        return cls(listen=listen, connect=connect, auth=auth, acl=access_control(session))
 
 
 def _prefix(session: str) -> str:
