@@ -245,7 +245,8 @@ def run_recorder(
     recorder = McapRecorder(out_dir / RECORDING, recording_metadata(scenario, "realtime"))
     try:
         # log time = this message's own receipt time: one poll may drain a long batch
-        bus.subscribe_all(lambda key, msg, _t: recorder.write(key, msg, clock()))
+        bus.subscribe_all(lambda key, msg, _t, payload: recorder.write(key, msg, clock(), payload),
+                          with_payload=True)
         bus.watch_liveliness(_liveliness_handler(stop, lambda node, lost: None))
         bus.declare_alive("recorder")
         t0_epoch = bus.wait_start(START_TIMEOUT_S, stop.is_set)

@@ -139,9 +139,11 @@ class McapRecorder:
         self._lock = threading.Lock()
         self.count = 0
 
-    def write(self, key: str, msg: messages.Message, t: float) -> None:
-        """Record ``msg`` published on ``key`` at run time ``t`` (s)."""
-        data = msg.encode()
+    def write(self, key: str, msg: messages.Message, t: float, data: bytes | None = None) -> None:
+        """Record ``msg`` published on ``key`` at run time ``t`` (s); ``data``: its encoding
+        as received, when the caller has it (decoded and checked into ``msg``)."""
+        if data is None:
+            data = msg.encode()
         with self._lock:
             if self._closed:
                 raise RuntimeError(f"recording {self.path} is closed")

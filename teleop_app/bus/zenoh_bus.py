@@ -40,6 +40,8 @@ _QUEUE = 1 << 16  # samples a subscriber's channel holds before Zenoh waits
 #: ahead; two hosts' clocks must agree to within it)
 START_WINDOW_S = 5.0
 
+TapHandler = Callable[[str, Message, float, bytes], None]
+"""``handler(key, msg, t, payload)``: a tap that also gets the bytes as received."""
 LivelinessHandler = Callable[[str, bool], None]
 """``handler(node, alive)`` for every liveliness token that appears or disappears."""
 
@@ -120,7 +122,7 @@ class ZenohBus(Bus):
         self._subscribers: list[zenoh.Subscriber] = []
         self._live: collections.deque = collections.deque()
         self._handlers: dict[str, list[tuple[Handler, Impairment | None]]] = {}
-        self._catch_all: list[Handler] = []
+        self._catch_all: list[tuple[Callable, bool]] = []
         self._live_handlers: list[LivelinessHandler] = []
         self._line = DelayLine()
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -157,13 +159,15 @@ class ZenohBus(Bus):
         imp = Impairment(self.network, self.seed, key) if impaired else None
         self._handlers[key].append((handler, imp))
 
-    def subscribe_all(self, handler: Handler) -> None:
-        """Every data stream of the session, unimpaired (the recorder's tap)."""
+    def subscribe_all(self, handler: Handler | TapHandler, with_payload: bool = False) -> None:
+        """Every data stream of the session, unimpaired (the recorder's tap); with
+        ``with_payload`` the handler also gets the received bytes, ``handler(key, msg, t,
+        payload)`` (a recorder writes them as they came instead of encoding ``msg`` again)."""
         if self._handlers:
             raise RuntimeError("a recorder tap (subscribe_all) takes no other subscriptions")
         if not self._catch_all:
             self._declare(self.prefix + "*/*")
-        self._catch_all.append(handler)
+        self._catch_all.append((handler, with_payload))
 
     def poll(self, t: float) -> int:
         n, cut = 0, len(self.prefix)
@@ -171,7 +175,8 @@ class ZenohBus(Bus):
             while (sample := sub.try_recv()) is not None:
                 key = str(sample.key_expr)[cut:]
                 try:
-                    msg = decode(sample.payload.to_bytes())
+                    payload = sample.payload.to_bytes()
+                    msg = decode(payload)
                     stream = BY_KEY.get(key)
                     if stream is None or type(msg) is not stream.type:
                         raise DecodeError(f"{msg.TYPE} is not a message of stream {key}")
@@ -181,8 +186,11 @@ class ZenohBus(Bus):
                     continue
                 if sample.attachment is not None:
                     self._note_origin(key, msg.seq, sample.attachment.to_bytes())
-                for handler in self._catch_all:
-                    handler(key, msg, t)
+                for tap, with_payload in self._catch_all:
+                    if with_payload:
+                        tap(key, msg, t, payload)
+                    else:
+                        tap(key, msg, t)
                     n += 1
                 for handler, imp in self._handlers.get(key, ()):
                     if imp is None:
