@@ -35,6 +35,21 @@ def point_jacobian_kernel(J_world: np.ndarray, first: int, n: int, p: np.ndarray
 
 
 @njit(cache=True)
+def actuated_point_jacobian_kernel(J_world: np.ndarray, first: int, C_finger: np.ndarray,
+                                   p: np.ndarray, out: np.ndarray) -> None:
+    """J_p(p) C_finger (3, n_act) into ``out``: the point's Jacobian over the joints
+    ``first:first + n_full`` of data.J, mapped onto the finger's actuated joints."""
+    n_full, n_act = C_finger.shape
+    Jp = point_jacobian_kernel(J_world, first, n_full, p)
+    for r in range(3):
+        for j in range(n_act):
+            s = 0.0
+            for m in range(n_full):
+                s += Jp[r, m] * C_finger[m, j]
+            out[r, j] = s
+
+
+@njit(cache=True)
 def contact_jacobian_kernel(
     J_world: np.ndarray, first: np.ndarray, C_finger: np.ndarray, points: np.ndarray
 ) -> np.ndarray:
@@ -44,13 +59,8 @@ def contact_jacobian_kernel(
     n_full, n_act = C_finger.shape
     J = np.zeros((3 * nf, n_act * nf))
     for k in range(nf):
-        Jp = point_jacobian_kernel(J_world, first[k], n_full, points[k])
-        for r in range(3):
-            for j in range(n_act):
-                x = 0.0
-                for m in range(n_full):
-                    x += Jp[r, m] * C_finger[m, j]
-                J[3 * k + r, n_act * k + j] = x
+        actuated_point_jacobian_kernel(J_world, first[k], C_finger, points[k],
+                                       J[3 * k:3 * k + 3, n_act * k:n_act * (k + 1)])
     return J
 
 

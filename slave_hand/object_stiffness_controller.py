@@ -45,7 +45,7 @@ from mapping.pose import rotation_of
 from slave_hand.config import FINGERS, SlaveConfig
 from slave_hand.contacts import ContactReader
 from slave_hand.hand import SlaveHand
-from slave_hand.kinematics import point_jacobian_kernel
+from slave_hand.kinematics import actuated_point_jacobian_kernel
 from slave_hand.model import OBJECT_BODY
 from slave_hand.torque_control import HeldGrasp, ObjectGoal
 
@@ -56,20 +56,13 @@ def fingertip_kernel(J_world: np.ndarray, first: np.ndarray, C_finger: np.ndarra
                      J_act: np.ndarray) -> None:
     """Fingertips x_k = ⁰T_k p_local,k (nf, 3) and their Jacobians over the finger's actuated
     joints J_k = J_p(x_k) C_finger (nf, 3, 3) into ``x`` and ``J_act``."""
-    n_full, n_act = C_finger.shape
     for k in range(x.shape[0]):
         for r in range(3):
             s = distal_T[k, r, 3]
             for c in range(3):
                 s += distal_T[k, r, c] * p_local[k, c]
             x[k, r] = s
-        Jp = point_jacobian_kernel(J_world, first[k], n_full, x[k])
-        for r in range(3):
-            for j in range(n_act):
-                s = 0.0
-                for m in range(n_full):
-                    s += Jp[r, m] * C_finger[m, j]
-                J_act[k, r, j] = s
+        actuated_point_jacobian_kernel(J_world, first[k], C_finger, x[k], J_act[k])
 
 
 @njit(cache=True)
