@@ -32,6 +32,12 @@ from mapping.layout import layout
 
 #: Fingertips closer than this are rejected (the virtual object needs an axis).
 MIN_SEPARATION_M = 1e-3
+#: Waypoints closer in time than this say nothing the 1 kHz devices could follow; the limit
+#: also bounds a trace's size by its duration (1000 waypoints per simulated second)
+MIN_WAYPOINT_DT_S = 1e-3
+#: A trace file larger than this is refused before it is read (about 2.5·10⁵ rows of 7
+#: numbers at full float precision: 4 min at the densest rate, read in a few seconds)
+MAX_TRACE_BYTES = 16 * 2**20
 #: One waypoint of a trace as min_jerk_into reads it: the time and the fingertip target.
 WAYPOINT = layout("WAYPOINT", t=1, p=3)
 
@@ -83,8 +89,10 @@ class FingerTrace:
         self.t = [float(x) for x in t]
         self.p = [tuple(float(c) for c in q) for q in p]
         #: The WAYPOINT rows one after the other, as min_jerk_into takes them.
-        self.waypoints = kernel_array(np.concatenate(
-            [WAYPOINT.pack(t=ti, p=pi) for ti, pi in zip(self.t, self.p, strict=True)]))
+        rows = np.empty((len(self.t), WAYPOINT.SIZE))
+        rows[:, WAYPOINT.t] = self.t
+        rows[:, WAYPOINT.slices.p] = self.p
+        self.waypoints = kernel_array(rows.ravel())
         self._out = kernel_array(np.empty(TARGET.SIZE))
 
     def at(self, t: float) -> tuple[Vec3, Vec3]:
@@ -114,6 +122,12 @@ def trace_from_waypoints(t: Sequence[float], thumb: Sequence[Vec3], index: Seque
         if t[i] < 0.0 or t[i] <= prev:
             raise TraceError(f"{label}: t = {t[i]:g} s must be >= 0 and after the previous "
                              f"waypoint ({prev:g} s)")
+        if t[i] - prev < MIN_WAYPOINT_DT_S - 1e-9:  # (a 1 ms grid in decimal is not exact)
+            raise TraceError(f"{label}: t = {t[i]:g} s is {1e3 * (t[i] - prev):.3g} ms after "
+                             f"the previous waypoint; waypoints must be at least "
+                             f"{1e3 * MIN_WAYPOINT_DT_S:g} ms apart (at most "
+                             f"{1 / MIN_WAYPOINT_DT_S:g} per simulated second: the devices "
+                             "sample at 1 kHz)")
         prev = t[i]
         for name, p in (("thumb", thumb[i]), ("index", index[i])):
             if not in_workspace(master.device(name), poses[name].point_to_D(tuple(p))):
@@ -137,6 +151,13 @@ def trace_from_keyframes(keyframes: Sequence[Keyframe], master: MasterConfig) ->
 def read_trace_csv(path: Path | str, master: MasterConfig) -> ScriptedTrace:
     """Trace from a CSV with header :data:`TRACE_COLUMNS`; errors name ``<path> line N``."""
     path = Path(path)
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise TraceError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if size > MAX_TRACE_BYTES:
+        raise TraceError(f"{path}: {size / 2**20:.0f} MiB, larger than the "
+                         f"{MAX_TRACE_BYTES / 2**20:g} MiB a trace may be")
     try:
         with path.open(newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))

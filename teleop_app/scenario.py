@@ -194,10 +194,20 @@ class Scenario:
 # --- loading -----------------------------------------------------------------------------
 
 
+#: A scenario file larger than this is refused before it is parsed (the shipped ones are
+#: about 1 kB; keyframes for minutes of motion fit in a few hundred kB)
+MAX_SCENARIO_BYTES = 4 * 2**20
+
+
 def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
     """Read, override (``table.key=value``, TOML syntax for the value) and validate a scenario."""
     path = Path(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_SCENARIO_BYTES:
+            raise InputError(f"{path}: {size / 2**20:.1f} MiB, larger than the "
+                             f"{MAX_SCENARIO_BYTES / 2**20:g} MiB a scenario file may be "
+                             "(long operator paths go in a trace CSV: operator.trace)")
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"{path}: cannot read: {exc.strerror or exc}") from None

@@ -258,3 +258,14 @@ def test_analyze_reports_the_initial_grasp(tmp_path, capsys):
     p = np.array(points)
     d = [np.linalg.norm(p[i] - p[j]) for i in range(3) for j in range(i + 1, 3)]
     assert all(0.01 < x < 0.043 for x in d)
+
+
+def test_a_huge_scenario_file_exits_2_before_it_is_parsed(tmp_path, capsys):
+    from teleop_app.scenario import MAX_SCENARIO_BYTES
+
+    huge = tmp_path / "huge.toml"
+    with huge.open("wb") as f:  # sparse: nothing is written, nothing parsed
+        f.truncate(MAX_SCENARIO_BYTES + 1)
+    assert main(["run", str(huge), "--lockstep", "--out", str(tmp_path / "o")]) == ExitCode.INPUT
+    assert f"{huge}: 4.0 MiB, larger than the 4 MiB a scenario file may be" in \
+        capsys.readouterr().err

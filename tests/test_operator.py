@@ -11,6 +11,7 @@ from devices.config import Keyframe, MasterConfig, OperatorConfig
 from devices.node import DeviceNode
 from devices.omega3 import FingerLoad
 from devices.operator import (
+    MAX_TRACE_BYTES,
     TRACE_COLUMNS,
     FingerTrace,
     TraceError,
@@ -65,6 +66,8 @@ def test_csv_trace_loads_each_finger(tmp_path):
     ([2.0, 0.07, -0.03, 0.0, *INDEX], 5, "thumb target"),  # 70 mm along the axis (±55 mm)
     ([2.0, *THUMB, 0.0, 0.12, 0.0], 5, "index target"),  # 90 mm from the index centre (80)
     ([2.0, *THUMB, 0.0, -0.0295, 0.0], 5, "closer than"),
+    ([1.0005, *THUMB, *INDEX], 5, "0.5 ms after the previous waypoint; waypoints must be at "
+                                  "least 1 ms apart"),
 ])
 def test_csv_errors_name_the_bad_line(tmp_path, row, line, words):
     with pytest.raises(TraceError, match=rf"line {line}: .*{words}"):
@@ -82,6 +85,16 @@ def test_csv_header_numbers_and_missing_file(tmp_path):
     with pytest.raises(TraceError, match="cannot read"):
         read_trace_csv(tmp_path / "missing.csv", MASTER)
     assert issubclass(TraceError, ValueError)
+
+
+def test_a_trace_on_the_devices_1_ms_grid_is_taken_and_a_huge_one_refused(tmp_path):
+    rows = [[k * 1e-3, *THUMB, *INDEX] for k in range(2000)]  # 1 ms apart, decimal floats
+    assert len(read_trace_csv(_write(tmp_path, rows), MASTER).thumb.t) == 2000
+    huge = tmp_path / "huge.csv"
+    with huge.open("wb") as f:  # sparse: nothing is written
+        f.truncate(MAX_TRACE_BYTES + 1)
+    with pytest.raises(TraceError, match=r"huge.csv: 16 MiB, larger than the 16 MiB a trace"):
+        read_trace_csv(huge, MASTER)
 
 
 def test_keyframe_errors_name_the_keyframe():
