@@ -14,7 +14,7 @@ import importlib.metadata
 import logging
 import sys
 
-from contract.errors import TeleopError, exit_code_of
+from contract.errors import ExitCode, TeleopError, exit_code_of
 
 # subcommand -> (module, help); each module has add_arguments(parser) and main(args) -> int
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -37,13 +37,25 @@ def _version() -> str:
         return "(not installed)"
 
 
+EXIT_CODES = "exit codes: " + ", ".join(
+    f"{int(code)} {text}" for code, text in (
+        (ExitCode.OK, "ok"), (ExitCode.EXPECTATIONS, "an expectation failed"),
+        (ExitCode.INPUT, "invalid input (the message names the file, key or option)"),
+        (ExitCode.FAULT, "runtime fault"), (ExitCode.INTERRUPTED, "interrupted (Ctrl-C)")))
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="teleop", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="teleop", description=__doc__.splitlines()[0],
+                                     epilog=EXIT_CODES)
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     parser.add_argument("--version", action="version", version=f"teleop {_version()}")
+    # -v after the subcommand too (teleop run S.toml -v)
+    verbose = argparse.ArgumentParser(add_help=False)
+    verbose.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
+                         help="more logging")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module, help_text) in SUBCOMMANDS.items():
-        p = sub.add_parser(name, help=help_text)
+        p = sub.add_parser(name, help=help_text, parents=[verbose], epilog=EXIT_CODES)
         importlib.import_module(module).add_arguments(p)
         p.set_defaults(_module=module)
     return parser

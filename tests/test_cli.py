@@ -269,3 +269,16 @@ def test_a_huge_scenario_file_exits_2_before_it_is_parsed(tmp_path, capsys):
     assert main(["run", str(huge), "--lockstep", "--out", str(tmp_path / "o")]) == ExitCode.INPUT
     assert f"{huge}: 4.0 MiB, larger than the 4 MiB a scenario file may be" in \
         capsys.readouterr().err
+
+
+def test_verbose_after_the_subcommand_and_the_exit_codes_in_the_help(tmp_path, capsys):
+    code = main(["analyze", str(ROOT / "scenarios" / "hold.toml"), "-v"])
+    assert code == ExitCode.OK
+    assert main(["--help"]) == 0
+    top = capsys.readouterr().out
+    assert main(["run", "--help"]) == 0
+    sub = capsys.readouterr().out
+    for text in (top, sub):
+        flat = " ".join(text.split())
+        assert "exit codes: 0 ok, 1 an expectation failed, 2 invalid input" in flat
+        assert "3 runtime fault" in flat
