@@ -130,9 +130,15 @@ def run(scenario_path: Path, overrides: list[str], out_dir: Path, mode: str,
     frame = SlaveFrame(slave.R_Ns_Nm, slave.motion_scale, slave.rotation_scale)
     try:
         streams = load_streams(recording)
+        if not any(streams.values()):
+            raise InputError(f"{recording}: the recording holds no messages (the run ended "
+                             "before its clock started)")
     except InputError as exc:  # the run left no readable recording: a runtime fault
+        why = str(exc) if recording.exists() else (
+            f"no recording was made: {recording} does not exist (a process died before the "
+            "recorder started)")
         streams, outcome = None, outcome._replace(
-            exit_code=ExitCode.FAULT, message=f"{outcome.message} {exc}".strip())
+            exit_code=ExitCode.FAULT, message=f"{outcome.message} {why}".strip())
     checks = [] if streams is None else evaluate(scenario.expect, streams, frame)
     failed = [c.name for c in checks if not c.passed]
     exit_code = outcome.exit_code or (ExitCode.EXPECTATIONS if failed else ExitCode.OK)
@@ -146,7 +152,7 @@ def run(scenario_path: Path, overrides: list[str], out_dir: Path, mode: str,
         or (f"expectations failed: {', '.join(failed)}" if failed else "ok"),
         "expectations": [c._asdict() for c in checks],
         "loop_stats": outcome.loop_stats,
-        "files": {"recording": str(recording)},
+        "files": {"recording": str(recording) if streams is not None else None},
     }
     write_summary(out_dir, summary)  # before the report, so a report failure loses nothing
     if report and streams is not None:
@@ -179,8 +185,11 @@ def format_summary(summary: dict[str, Any], out_dir: Path) -> str:
     if rtf:
         lines.append(f"  simulated {summary['runner']['simulated_s']:g} s in "
                      f"{summary['runner']['wall_s']:.2f} s ({rtf:.1f}x real time)")
-    lines.append(f"  files: {out_dir}/{RECORDING}, {out_dir}/{SUMMARY}"
-                 + (f", {out_dir}/{REPORT_DIR}/" if summary["files"].get("report") else ""))
+    files = [f"{out_dir}/{RECORDING}"] if summary["files"]["recording"] else []
+    files.append(f"{out_dir}/{SUMMARY}")
+    if summary["files"].get("report"):
+        files.append(f"{out_dir}/{REPORT_DIR}/")
+    lines.append(f"  files: {', '.join(files)}")
     return "\n".join(lines) + "\n"
 
 

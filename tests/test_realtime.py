@@ -10,6 +10,7 @@ import contextlib
 import os
 import signal
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -244,3 +245,45 @@ def test_two_concurrent_runs_both_finish(tmp_path):
         assert result.exit_code in (0, 1), f"{name}: {_diagnosis(result, tmp_path / name)}"
         assert _session_processes(result.session) == []
         assert _streams(result.recording).get("master/force_thumb"), name
+
+
+def test_a_slave_killed_during_start_up_says_no_recording_was_made(tmp_path, capsys):
+    """The slave is killed as soon as its process exists (it is still building its model):
+    the run is a fault (exit 3) whose message says the recording holds nothing, and the
+    summary names no recording."""
+    import json
+
+    from teleop_app.cli import main
+
+    out = tmp_path / "run"
+    done = threading.Event()
+
+    def kill_the_slave():
+        while not done.is_set():
+            for pid in filter(str.isdigit, os.listdir("/proc")):
+                try:
+                    argv = _cmdline(pid)
+                except OSError:
+                    continue
+                if b"node" in argv and b"slave" in argv and str(out).encode() in argv:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(int(pid), signal.SIGKILL)
+                    return
+            time.sleep(0.01)
+
+    killer = threading.Thread(target=kill_the_slave, daemon=True)
+    killer.start()
+    try:
+        code = main(["run", str(SCENARIO), "--realtime", "--out", str(out),
+                     "--set", "scenario.duration_s=2", *(f"--set={s}" for s in SETTINGS)])
+    finally:
+        done.set()
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 3 and summary["exit_code"] == 3, summary["message"]
+    assert "slave" in summary["message"]
+    assert ("holds no messages" in summary["message"]
+            or "no recording was made" in summary["message"]), summary["message"]
+    assert summary["files"]["recording"] is None
+    printed = capsys.readouterr().out.splitlines()
+    (files,) = [line for line in printed if line.startswith("  files:")]
+    assert "recording.mcap" not in files and "summary.json" in files
