@@ -28,6 +28,10 @@ lint: venv
 bench: venv
 	$(BIN)/teleop bench
 
+# 30 min realtime hold: memory per process every minute, loop statistics, a verdict
+soak: venv
+	$(BIN)/teleop soak --minutes $(or $(MINUTES),30) --out runs/soak
+
 # The dashboard in a real X server (needs Debian's xvfb libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1)
 screenshot: venv
 	$(BIN)/python -m gui.xvfb_screenshot --out docs/dashboard.png

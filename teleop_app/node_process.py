@@ -62,7 +62,6 @@ log = logging.getLogger(__name__)
 START_TIMEOUT_S = 120.0
 STATS_EVERY_S = 1.0
 RT_PRIORITY = {"recorder": 5}  # SCHED_FIFO priority of the Zenoh threads by role
-WRITER_RT_PRIORITY = 1  # the recorder's decoding and writing thread
 DEFAULT_RT_PRIORITY = 10
 #: the rate loop's priority above its Zenoh threads: the master station's loop (the paper's
 #: f_m, timing targets in docs/runtime.md) wins the CPU over the other loops when they collide
@@ -237,16 +236,15 @@ def run_recorder(
     clock = RunClock()
     bus = ZenohBus(session, zconf)
     # Zenoh's receive threads keep the priority they inherited (nothing is lost under load);
-    # decoding and writing, a third of a core, run below every loop and Zenoh thread of the
-    # run (they never take the loops' budget) but above ordinary processes: as an ordinary
-    # thread it was starved by the run's realtime threads and fell behind by seconds
-    if not realtime_priority(WRITER_RT_PRIORITY):
-        ordinary_priority()
+    # decoding and writing must not eat the realtime budget of the loops (as a realtime
+    # thread, even at the lowest priority, its third of a core brought the run's realtime
+    # load to the kernel's throttling limit: every loop then stalled)
+    ordinary_priority()
     recorder = McapRecorder(out_dir / RECORDING, recording_metadata(scenario, "realtime"))
     try:
         # log time = this message's own receipt time: one poll may drain a long batch
-        bus.subscribe_all(lambda key, msg, _t, payload: recorder.write(key, msg, clock(), payload),
-                          with_payload=True)
+        bus.subscribe_all(lambda key, msg, _t, payload: recorder.write(
+            key, msg, clock(), payload, flush=False), with_payload=True)
         bus.watch_liveliness(_liveliness_handler(stop, lambda node, lost: None))
         bus.declare_alive("recorder")
         t0_epoch = bus.wait_start(START_TIMEOUT_S, stop.is_set)
@@ -257,6 +255,7 @@ def run_recorder(
         while not stop.is_set():
             time.sleep(0.005)
             bus.poll(clock())
+            recorder.flush()
         bus.poll(clock())
         log.info("recorder: %d messages, %d undecodable, %.0f %% of a core", recorder.count,
                  bus.dropped_decode,

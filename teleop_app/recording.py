@@ -139,9 +139,11 @@ class McapRecorder:
         self._lock = threading.Lock()
         self.count = 0
 
-    def write(self, key: str, msg: messages.Message, t: float, data: bytes | None = None) -> None:
+    def write(self, key: str, msg: messages.Message, t: float, data: bytes | None = None,
+              flush: bool = True) -> None:
         """Record ``msg`` published on ``key`` at run time ``t`` (s); ``data``: its encoding
-        as received, when the caller has it (decoded and checked into ``msg``)."""
+        as received, when the caller has it (decoded and checked into ``msg``); ``flush``
+        False leaves handing the file to the OS to the caller's :meth:`flush`."""
         if data is None:
             data = msg.encode()
         with self._lock:
@@ -152,8 +154,16 @@ class McapRecorder:
                 channel = self._channel_of_key[key] = self._file.channel(
                     stream_key(key), msg.TYPE, json_schema(type(msg)))
             self._file.add(channel, t, msg.stamp, msg.seq, data)
-            self._file.flush()
+            if flush:
+                self._file.flush()
             self.count += 1
+
+    def flush(self) -> None:
+        """Hand what is written to the OS (a killed process then loses at most the open
+        chunk)."""
+        with self._lock:
+            if not self._closed:
+                self._file.flush()
 
     def close(self) -> None:
         """Write the summary and close the file (idempotent)."""

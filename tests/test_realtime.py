@@ -287,3 +287,25 @@ def test_a_slave_killed_during_start_up_says_no_recording_was_made(tmp_path, cap
     printed = capsys.readouterr().out.splitlines()
     (files,) = [line for line in printed if line.startswith("  files:")]
     assert "recording.mcap" not in files and "summary.json" in files
+
+
+@pytest.mark.slow
+def test_soak_writes_its_verdict(tmp_path, capsys):
+    """``teleop soak`` (here 12 s): memory per process sampled, loop statistics and the
+    recorder's lag per minute read back, every check named with PASS/FAIL, exit 0 or 1."""
+    import json
+
+    from teleop_app.cli import main
+
+    code = main(["soak", "--minutes", "0.2", "--out", str(tmp_path / "soak")])
+    verdict = json.loads((tmp_path / "soak" / "soak.json").read_text())
+    assert code == (0 if verdict["passed"] else 1)
+    assert verdict["exit_code"] == 0, verdict["message"]
+    assert len(verdict["memory_mb"]) >= 5
+    assert set(verdict["memory_mb"][0]) == {"t_s", "thumb", "index", "master", "slave",
+                                            "recorder"}
+    assert set(verdict["loops"]) == {"thumb", "index", "master", "slave"}
+    assert verdict["thumb_samples_missing"] == 0
+    out = capsys.readouterr().out
+    assert all(("PASS " + name in out) or ("FAIL " + name in out) for name in verdict["checks"])
+    assert main(["soak", "--minutes", "0"]) == 2
