@@ -62,6 +62,7 @@ log = logging.getLogger(__name__)
 START_TIMEOUT_S = 120.0
 STATS_EVERY_S = 1.0
 RT_PRIORITY = {"recorder": 5}  # SCHED_FIFO priority of the Zenoh threads by role
+WRITER_RT_PRIORITY = 1  # the recorder's decoding and writing thread
 DEFAULT_RT_PRIORITY = 10
 #: the rate loop's priority above its Zenoh threads: the master station's loop (the paper's
 #: f_m, timing targets in docs/runtime.md) wins the CPU over the other loops when they collide
@@ -236,10 +237,11 @@ def run_recorder(
     clock = RunClock()
     bus = ZenohBus(session, zconf)
     # Zenoh's receive threads keep the priority they inherited (nothing is lost under load);
-    # decoding and writing must not eat the realtime budget of the loops (as a realtime
-    # thread, even at the lowest priority, its third of a core brought the run's realtime
-    # load to the kernel's throttling limit: every loop then stalled)
-    ordinary_priority()
+    # decoding and writing run below every loop and Zenoh thread of the run but above
+    # ordinary processes: as an ordinary thread a busy host (a test suite beside the run)
+    # starved it until a short run's recording held none of the master's forces
+    if not realtime_priority(WRITER_RT_PRIORITY):
+        ordinary_priority()
     recorder = McapRecorder(out_dir / RECORDING, recording_metadata(scenario, "realtime"))
     try:
         # log time = this message's own receipt time: one poll may drain a long batch

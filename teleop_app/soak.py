@@ -25,13 +25,14 @@ from typing import Any
 import numpy as np
 
 from contract.errors import ExitCode, InputError
-from contract.streams import STEPPING_ROLES, stats_key
+from contract.streams import STEPPING_ROLES, state_key, stats_key
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "hold.toml"
 MAX_GROWTH_MB_PER_MIN = 1.0
 MAX_LAG_S = 1.0
 SETTLE_S = 10.0  # the start's own transient (every process catching up) is not judged
 SAMPLE_S = 60.0
+THUMB_STATE = state_key("thumb")
 
 
 def _rss_mb(pid: int) -> float | None:
@@ -56,7 +57,7 @@ def _per_minute(recording: Path) -> dict[str, Any]:
     for key, msg, t in read_recording(recording):
         if key in keys:
             loops[keys[key]][int(msg.stamp // 60)].append(msg)
-        elif key == "thumb/state":
+        elif key == THUMB_STATE:
             if msg.stamp >= SETTLE_S:
                 lag[int(msg.stamp // 60)].append(t - msg.stamp)
             seqs.append(msg.seq)
