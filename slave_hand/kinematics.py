@@ -56,7 +56,7 @@ def contact_jacobian_kernel(
     """Block-diagonal J (3 nc, 3 nc): block k = J_p(points[k]) C_finger over finger k's joints
     ``first[k]:first[k] + 4``."""
     nf = points.shape[0]
-    n_full, n_act = C_finger.shape
+    n_act = C_finger.shape[1]
     J = np.zeros((3 * nf, n_act * nf))
     for k in range(nf):
         actuated_point_jacobian_kernel(J_world, first[k], C_finger, points[k],

@@ -27,7 +27,6 @@ import contextlib
 import logging
 import os
 import secrets
-import shutil
 import signal
 import socket
 import subprocess
@@ -167,55 +166,48 @@ def run_realtime(
     logs: list[IO] = []
     wall0 = time.perf_counter()
     message = ""
-    private = None
-    if credentials is None:
-        private = Path(tempfile.mkdtemp(prefix="teleop-credentials-"))  # 0700
-        credentials = issue(private)
-    try:
+    with contextlib.ExitStack() as cleanup:
+        if credentials is None:  # fresh ones, in a private (0700) directory removed at the end
+            credentials = issue(Path(cleanup.enter_context(tempfile.TemporaryDirectory(
+                prefix="teleop-credentials-", ignore_cleanup_errors=True))))
         auth = load_credentials(Path(credentials), "launcher")
         bus = ZenohBus(session, ZenohConfig.of_run(session, auth, listen=(hub,)))
-    except BaseException:
-        if private is not None:
-            shutil.rmtree(private, ignore_errors=True)
-        raise
-    try:
-        bus.watch_liveliness(watch.on_liveliness)
-        for role in STEPPING_ROLES:
-            bus.subscribe(stats_key(role), watch.on_stats)
-        bus.declare_alive("launcher")
-        for role in (r for r in START_ORDER if r not in remote_roles):
-            procs[role] = _spawn(
-                node_command(role, scenario_path, overrides, session, out_dir, hub,
-                             credentials),
-                out_dir / "logs" / f"{role}.log", logs,
-            )
-        if dashboard:
-            procs["dashboard"] = _spawn(
-                [*teleop_command(), "dashboard", "--session", session, "--connect", hub,
-                 "--credentials", str(credentials)],
-                out_dir / "logs" / "dashboard.log", logs,
-            )
         try:
-            if _wait_ready(bus, watch, procs):
-                t0_epoch = time.time() + START_MARGIN_S
-                t0 = time.perf_counter() + START_MARGIN_S
-                watch.t_end = t0 + scenario.scenario.duration_s
-                _announce(bus, t0_epoch, t0)
-                log.info("session %s started: %s", session, " ".join(START_ORDER))
-                if on_started is not None:
-                    on_started(dict(procs))
-                _watch_run(bus, watch, procs)
-            if watch.fault is not None:
-                _poll_for(bus, FAULT_TAIL_S)
-        except KeyboardInterrupt:
-            message = "interrupted"
-    finally:
-        exit_codes = _shutdown(procs, bus, watch)
-        bus.close()
-        for f in logs:
-            f.close()
-        if private is not None:
-            shutil.rmtree(private, ignore_errors=True)
+            bus.watch_liveliness(watch.on_liveliness)
+            for role in STEPPING_ROLES:
+                bus.subscribe(stats_key(role), watch.on_stats)
+            bus.declare_alive("launcher")
+            for role in (r for r in START_ORDER if r not in remote_roles):
+                procs[role] = _spawn(
+                    node_command(role, scenario_path, overrides, session, out_dir, hub,
+                                 credentials),
+                    out_dir / "logs" / f"{role}.log", logs,
+                )
+            if dashboard:
+                procs["dashboard"] = _spawn(
+                    [*teleop_command(), "dashboard", "--session", session, "--connect", hub,
+                     "--credentials", str(credentials)],
+                    out_dir / "logs" / "dashboard.log", logs,
+                )
+            try:
+                if _wait_ready(bus, watch, procs):
+                    t0_epoch = time.time() + START_MARGIN_S
+                    t0 = time.perf_counter() + START_MARGIN_S
+                    watch.t_end = t0 + scenario.scenario.duration_s
+                    _announce(bus, t0_epoch, t0)
+                    log.info("session %s started: %s", session, " ".join(START_ORDER))
+                    if on_started is not None:
+                        on_started(dict(procs))
+                    _watch_run(bus, watch, procs)
+                if watch.fault is not None:
+                    _poll_for(bus, FAULT_TAIL_S)
+            except KeyboardInterrupt:
+                message = "interrupted"
+        finally:
+            exit_codes = _shutdown(procs, bus, watch)
+            bus.close()
+            for f in logs:
+                f.close()
     if watch.fault is not None:
         code, message = ExitCode.FAULT, f"runtime fault: {watch.fault}"
     elif message:

@@ -76,6 +76,17 @@ def _per_minute(recording: Path) -> dict[str, Any]:
     return {"loops": table, "recorder_lag": lags, "thumb_samples_missing": missing}
 
 
+def _growth_mb_per_min(samples: list[dict[str, Any]]) -> dict[str, float]:
+    """Each process's memory growth (MB/min) from its first to its last sample."""
+    growth = {}
+    for role in {r for s in samples for r in s if r != "t_s"}:
+        points = [(s["t_s"], s[role]) for s in samples if s.get(role) is not None]
+        if len(points) >= 2:
+            (ta, a), (tb, b) = points[0], points[-1]
+            growth[role] = 60.0 * (b - a) / max(tb - ta, 1e-9)
+    return growth
+
+
 def soak(minutes: float, out_dir: Path) -> dict[str, Any]:
     """Run ``hold`` for ``minutes`` in realtime and judge it (module doc)."""
     from teleop_app.launcher import run_realtime
@@ -99,13 +110,7 @@ def soak(minutes: float, out_dir: Path) -> dict[str, Any]:
                           on_started=on_started)
     done.set()
     report = _per_minute(result.recording) if result.recording.exists() else {}
-    growth = {}
-    half = [m for m in memory if m["t_s"] >= 30 * minutes]
-    for role in (r for r in memory[0] if r != "t_s") if memory else ():
-        points = [(m["t_s"], m[role]) for m in half if m.get(role) is not None]
-        if len(points) >= 2:
-            (ta, a), (tb, b) = points[0], points[-1]
-            growth[role] = (b - a) / max((tb - ta) / 60, 1e-9)
+    growth = _growth_mb_per_min([m for m in memory if m["t_s"] >= 30 * minutes])
     lag_p99 = max((x["p99_s"] for x in report.get("recorder_lag", [])), default=float("inf"))
     checks = {
         "no fault": result.exit_code in (ExitCode.OK, ExitCode.EXPECTATIONS),

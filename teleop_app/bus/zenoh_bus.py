@@ -78,10 +78,9 @@ class ZenohConfig:
         conf.insert_json5("transport/link/tx/lease", str(int(self.lease_ms)))
         conf.insert_json5("transport/link/tx/keep_alive", "4")
         if self.auth is not None:
-            usrpwd = {"user": self.auth.user, "password": self.auth.password}
-            if self.mode != "client":
-                usrpwd["dictionary_file"] = str(self.auth.dictionary)
-            conf.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd))
+            conf.insert_json5("transport/auth/usrpwd", json.dumps({
+                "user": self.auth.user, "password": self.auth.password,
+                "dictionary_file": str(self.auth.dictionary)}))
         if self.acl is not None:
             conf.insert_json5("access_control", json.dumps(self.acl))
         return conf
