@@ -3,9 +3,12 @@
 1. Validate the scenario here (an invalid one never starts a process: InputError, exit 2).
 2. Issue the run's credentials (teleop_app.bus.credentials: one user per process, a 0600
    file in a private 0700 directory, removed at the end) and open the launcher's Zenoh
-   session, listening on a free loopback port: the hub every node connects to (peers then
-   mesh directly through gossip; no multicast scouting). Every link is authenticated
-   against the credentials, and a user's messages under another user's keys are dropped.
+   session, listening on a free loopback port: the hub every node connects to. Each local
+   node also listens on a port of its own and connects to the nodes started before it, and
+   shows itself only once it is linked to every process of the run (teleop_app.bus.mesh;
+   gossip links a node started by hand elsewhere; no multicast scouting). Every link is
+   authenticated against the credentials, and a user's messages under another user's keys
+   are dropped.
 3. Start ``teleop node ROLE ...`` per role (``ps`` shows which is which), each in its own
    process group with its log in ``DIR/logs/ROLE.log``; the recorder writes
    ``DIR/recording.mcap``. With ``dashboard=True`` also ``teleop dashboard --session``.
@@ -42,6 +45,7 @@ from contract.messages import LoopStats
 from contract.streams import RECORDER, ROLES, STEPPING_ROLES, stats_key
 from teleop_app.bus.credentials import issue
 from teleop_app.bus.credentials import load as load_credentials
+from teleop_app.bus.mesh import LAUNCHER, local_endpoints
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
 from teleop_app.faults import FAULT_TAIL_S, Fault
 from teleop_app.recording import RECORDING
@@ -84,12 +88,14 @@ def teleop_command() -> list[str]:
 
 def node_command(
     role: str, scenario_path: Path, overrides: Sequence[str], session: str, out_dir: Path,
-    connect: str, credentials: Path,
+    connect: Sequence[str], credentials: Path, listen: str | None = None,
 ) -> list[str]:
     sets = [arg for item in overrides for arg in ("--set", item)]
+    endpoints = [*(("--listen", listen) if listen else ()),
+                 *(arg for endpoint in connect for arg in ("--connect", endpoint))]
     return [*teleop_command(), "node", role, "--scenario", str(scenario_path), "--session",
-            session, *sets, "--out", str(out_dir), "--connect", connect,
-            "--credentials", str(credentials)]
+            session, *sets, "--out", str(out_dir), *endpoints, "--credentials",
+            str(credentials)]
 
 
 class _Watch:
@@ -170,23 +176,26 @@ def run_realtime(
         if credentials is None:  # fresh ones, in a private (0700) directory removed at the end
             credentials = issue(Path(cleanup.enter_context(tempfile.TemporaryDirectory(
                 prefix="teleop-credentials-", ignore_cleanup_errors=True))))
-        auth = load_credentials(Path(credentials), "launcher")
-        bus = ZenohBus(session, ZenohConfig.of_run(session, auth, listen=(hub,)))
+        auth = load_credentials(Path(credentials), LAUNCHER)
+        bus = ZenohBus(session, ZenohConfig.of_run(session, auth, listen=(hub,), role=LAUNCHER))
         try:
             bus.watch_liveliness(watch.on_liveliness)
             for role in STEPPING_ROLES:
                 bus.subscribe(stats_key(role), watch.on_stats)
-            bus.declare_alive("launcher")
-            for role in (r for r in START_ORDER if r not in remote_roles):
+            bus.declare_alive(LAUNCHER)
+            local = [r for r in START_ORDER if r not in remote_roles]
+            endpoints = local_endpoints(hub, local, {r: free_loopback_port() for r in local})
+            for role in local:
                 procs[role] = _spawn(
-                    node_command(role, scenario_path, overrides, session, out_dir, hub,
-                                 credentials),
+                    node_command(role, scenario_path, overrides, session, out_dir,
+                                 endpoints[role].connect, credentials, endpoints[role].listen),
                     out_dir / "logs" / f"{role}.log", logs,
                 )
-            if dashboard:
+            if dashboard:  # linked to every local process, not left to gossip
+                reach = [a for r in local for a in ("--connect", endpoints[r].reach)]
                 procs["dashboard"] = _spawn(
                     [*teleop_command(), "dashboard", "--session", session, "--connect", hub,
-                     "--credentials", str(credentials)],
+                     *reach, "--credentials", str(credentials)],
                     out_dir / "logs" / "dashboard.log", logs,
                 )
             try:

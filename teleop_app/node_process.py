@@ -41,10 +41,11 @@ from typing import TYPE_CHECKING
 from contract.errors import ExitCode
 from contract.messages import Message
 from contract.node import Node
-from contract.streams import ROLES, TRACE, TRACE_END, stats_key
+from contract.streams import RECORDER, ROLES, TRACE, TRACE_END, stats_key
 from contract.streams import key as stream_key
 from teleop_app.bus.credentials import load as load_credentials
 from teleop_app.bus.inbox import Inbox
+from teleop_app.bus.mesh import LAUNCHER, peers_of
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
 from teleop_app.rate_loop import (
     LoopStatsAccumulator,
@@ -204,6 +205,8 @@ def run_node(
         for key in node.subscriptions:
             bus.subscribe(key, inbox.offer)
         bus.watch_liveliness(_liveliness_handler(stop, inbox.set_lost))
+        if not _linked_to_the_run(bus, session, node.name, stop):
+            return ExitCode.OK if stop.is_set() else ExitCode.FAULT
         bus.declare_alive(node.name)
         t0_epoch = bus.wait_start(START_TIMEOUT_S, stop.is_set)
         if t0_epoch is None:
@@ -248,7 +251,9 @@ def run_recorder(
         bus.subscribe_all(lambda key, msg, _t, payload: recorder.write(
             key, msg, clock(), payload, flush=False), with_payload=True)
         bus.watch_liveliness(_liveliness_handler(stop, lambda node, lost: None))
-        bus.declare_alive("recorder")
+        if not _linked_to_the_run(bus, session, RECORDER, stop):
+            return ExitCode.OK if stop.is_set() else ExitCode.FAULT
+        bus.declare_alive(RECORDER)
         t0_epoch = bus.wait_start(START_TIMEOUT_S, stop.is_set)
         if t0_epoch is None:
             return ExitCode.OK if stop.is_set() else _no_start("recorder")
@@ -272,7 +277,7 @@ def run_recorder(
 
 def _liveliness_handler(stop: StopFlag, set_lost: Callable[[str, bool], None]):
     def on_liveliness(node: str, alive: bool) -> None:
-        if node == "launcher":
+        if node == LAUNCHER:
             if not alive:
                 log.warning("the launcher is gone: stopping")
                 stop.set()
@@ -280,6 +285,20 @@ def _liveliness_handler(stop: StopFlag, set_lost: Callable[[str, bool], None]):
             set_lost(node, not alive)
 
     return on_liveliness
+
+
+def _linked_to_the_run(bus: ZenohBus, session: str, role: str, stop: StopFlag) -> bool:
+    """Wait for a link to every other process of the run (teleop_app.bus.mesh); False (and
+    the missing ones logged) if they are not all there within START_TIMEOUT_S or on a stop."""
+    peers = peers_of(session, role)
+    t0 = time.perf_counter()
+    missing = bus.wait_for_peers(peers, START_TIMEOUT_S, stop.is_set)
+    log.info("%s: linked to %d of the run's %d other processes in %.3f s", role,
+             len(peers) - len(missing), len(peers), time.perf_counter() - t0)
+    if missing and not stop.is_set():
+        log.error("%s: no Zenoh link to %s within %.0f s", role,
+                  ", ".join(sorted(peers[z] for z in missing)), START_TIMEOUT_S)
+    return not missing
 
 
 def _no_start(role: str) -> int:
@@ -314,7 +333,7 @@ def main(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.set)
     auth = None if args.credentials is None else load_credentials(args.credentials, args.role)
     zconf = ZenohConfig.of_run(args.session, auth, tuple(args.listen) or ZenohConfig.listen,
-                               tuple(args.connect))
+                               tuple(args.connect), role=args.role)
     stop = StopFlag()
     stop.install()
     priority = args.rt_priority

@@ -46,7 +46,7 @@ def test_credentials_are_private_and_fresh(tmp_path):
     master = load(path, "master")
     assert master.password == lines["master"]
     # a node gets the file's path, never a password
-    argv = node_command("master", SCENARIO, [], "s", tmp_path, "tcp/127.0.0.1:1", path)
+    argv = node_command("master", SCENARIO, [], "s", tmp_path, ["tcp/127.0.0.1:1"], path)
     assert str(path) in argv and not any(p in " ".join(argv) for p in lines.values())
 
 

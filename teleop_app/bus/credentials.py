@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from contract.errors import InputError
-from contract.streams import ROLES
+from teleop_app.bus.mesh import MESH
 
 #: the users of a run: every process role, the launcher and the dashboard
-USERS: tuple[str, ...] = (*ROLES, "launcher", "dashboard")
+USERS: tuple[str, ...] = (*MESH, "dashboard")
 FILE_NAME = "credentials"
 
 

@@ -21,7 +21,7 @@ import json
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 import zenoh
@@ -30,6 +30,7 @@ from contract.messages import DecodeError, Message, decode
 from contract.streams import BY_KEY, IMPAIRED
 from teleop_app.bus.base import Bus, DelayLine, Handler
 from teleop_app.bus.credentials import Credentials, access_control
+from teleop_app.bus.mesh import LAUNCHER, run_zid
 from teleop_app.impairment import Impairment, NetworkConfig
 
 log = logging.getLogger(__name__)
@@ -67,14 +68,19 @@ class ZenohConfig:
     mode: str = "peer"
     auth: Credentials | None = None
     acl: dict | None = None
+    zid: str | None = None  # the session's Zenoh id (teleop_app.bus.mesh.run_zid); None: random
+    gossip: bool = True  # False: links only to and from the configured endpoints
 
     def to_zenoh(self) -> zenoh.Config:
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps(self.mode))
+        if self.zid is not None:
+            conf.insert_json5("id", json.dumps(self.zid))
         listen = [] if self.mode == "client" else list(self.listen)
         conf.insert_json5("listen/endpoints", json.dumps(listen))
         conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        conf.insert_json5("scouting/gossip/enabled", json.dumps(self.gossip))
         conf.insert_json5("transport/link/tx/lease", str(int(self.lease_ms)))
         conf.insert_json5("transport/link/tx/keep_alive", "4")
         if self.auth is not None:
@@ -88,12 +94,15 @@ class ZenohConfig:
     @classmethod
     def of_run(cls, session: str, auth: Credentials | None,
                listen: tuple[str, ...] = ("tcp/127.0.0.1:0",),
-               connect: tuple[str, ...] = ()) -> ZenohConfig:
+               connect: tuple[str, ...] = (), role: str | None = None) -> ZenohConfig:
         """A process of a run: a peer authenticated as ``auth``'s user, with the run's access
-        control; without credentials, an open peer (a bus of a test)."""
+        control; without credentials, an open peer (a bus of a test). With ``role``, the
+        process's Zenoh id is the run's id of that role (teleop_app.bus.mesh)."""
+        zid = None if role is None else run_zid(session, role)
         if auth is None:
-            return cls(listen=listen, connect=connect)
-        return cls(listen=listen, connect=connect, auth=auth, acl=access_control(session))
+            return cls(listen=listen, connect=connect, zid=zid)
+        return cls(listen=listen, connect=connect, auth=auth, acl=access_control(session),
+                   zid=zid)
 
 
 def _prefix(session: str) -> str:
@@ -231,7 +240,7 @@ class ZenohBus(Bus):
         A node first listens for the start announcement, then shows itself, so the launcher
         (which starts once every token is there) never announces to a node not listening.
         """
-        if node != "launcher":
+        if node != LAUNCHER:
             self._declared.append(
                 self._zs.declare_subscriber(self.prefix + "launcher/control/start", self._on_start)
             )
@@ -266,6 +275,17 @@ class ZenohBus(Bus):
             return
         self._t0_epoch = t0_epoch
         self._started.set()
+
+    def wait_for_peers(self, zids: Collection[str], timeout_s: float,
+                       stop: Callable[[], bool]) -> set[str]:
+        """Block until this session has a direct link to every Zenoh id in ``zids``; the ids
+        still unlinked (empty: all linked) when that happens, at ``timeout_s`` or ``stop()``."""
+        deadline = time.monotonic() + timeout_s
+        while missing := set(zids) - {str(z) for z in self._zs.info.peers_zid()}:
+            if stop() or time.monotonic() > deadline:
+                return missing
+            time.sleep(0.01)
+        return missing
 
     def wait_start(self, timeout_s: float, stop: Callable[[], bool]) -> float | None:
         """Block until the launcher's start time (epoch s) arrives; None on timeout/``stop()``."""
