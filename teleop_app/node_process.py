@@ -235,21 +235,21 @@ def run_recorder(
     scenario: Scenario, session: str, zconf: ZenohConfig, stop: StopFlag, out_dir: Path
 ) -> int:
     """Record every stream of the session until stopped; the MCAP is finalised on every path."""
+    from teleop_app.record_tap import RecordTap
     from teleop_app.recording import RECORDING, McapRecorder, recording_metadata
 
     clock = RunClock()
     bus = ZenohBus(session, zconf)
     # Zenoh's receive threads keep the priority they inherited (nothing is lost under load);
-    # decoding and writing run below every loop and Zenoh thread of the run but above
+    # checking and writing run below every loop and Zenoh thread of the run but above
     # ordinary processes: as an ordinary thread a busy host (a test suite beside the run)
     # starved it until a short run's recording held none of the master's forces
     if not realtime_priority(WRITER_RT_PRIORITY):
         ordinary_priority()
     recorder = McapRecorder(out_dir / RECORDING, recording_metadata(scenario, "realtime"))
     try:
-        # log time = this message's own receipt time: one poll may drain a long batch
-        bus.subscribe_all(lambda key, msg, _t, payload: recorder.write(
-            key, msg, clock(), payload, flush=False), with_payload=True)
+        tap = RecordTap(recorder, clock)
+        bus.subscribe_payloads(tap)
         bus.watch_liveliness(_liveliness_handler(stop, lambda node, lost: None))
         if not _linked_to_the_run(bus, session, RECORDER, stop):
             return ExitCode.OK if stop.is_set() else ExitCode.FAULT
@@ -264,9 +264,11 @@ def run_recorder(
             bus.poll(clock())
             recorder.flush()
         bus.poll(clock())
-        log.info("recorder: %d messages, %d undecodable, %.0f %% of a core", recorder.count,
-                 bus.dropped_decode,
+        log.info("recorder: %d messages, %d refused, %.0f %% of a core", recorder.count,
+                 tap.refused.total(),
                  100 * (time.process_time() - cpu0) / max(time.perf_counter() - wall0, 1e-9))
+        for (key, reason), n in sorted(tap.refused.items()):
+            log.warning("recorder: refused %d on %s: %s", n, key, reason)
         return ExitCode.OK
     finally:
         try:

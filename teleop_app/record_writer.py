@@ -38,6 +38,7 @@ from typing import Any, BinaryIO
 import orjson
 
 from contract import messages
+from contract.envelope import seq_and_stamp
 from teleop_app.recording import McapFile, json_schema, stream_key
 
 #: Messages per frame: ~23 simulated ms of a squeeze run (~45 kB), the most a SIGKILL loses.
@@ -166,19 +167,10 @@ def _objects(fields_json: bytes, n: int) -> list[tuple[bytes, int, float]]:
     pieces = fields_json[len(_FIRST_OBJECT):-2].split(_NEXT_OBJECT)
     try:
         if len(pieces) == n and fields_json.startswith(_FIRST_OBJECT):
-            return [(piece, *_seq_and_stamp(piece)) for piece in pieces]
+            return [(piece, *seq_and_stamp(piece)) for piece in pieces]
     except ValueError:
         pass
     return [(orjson.dumps(v)[7:-1], v["seq"], v["stamp"]) for v in orjson.loads(fields_json)]
-
-
-def _seq_and_stamp(fields: bytes) -> tuple[int, float]:
-    """``<seq>,"stamp":<stamp>,...`` -> (seq, stamp); ValueError for anything else."""
-    comma = fields.index(b",")
-    if not fields.startswith(b'"stamp":', comma + 1):
-        raise ValueError("not a message object")
-    end = fields.find(b",", comma + 9)
-    return int(fields[:comma]), float(fields[comma + 9:end if end >= 0 else len(fields)])
 
 
 def write_frames(pipe: BinaryIO, file: BinaryIO) -> int:

@@ -27,6 +27,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from contract import messages
+from contract.envelope import Envelope
 from contract.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -139,21 +140,23 @@ class McapRecorder:
         self._lock = threading.Lock()
         self.count = 0
 
-    def write(self, key: str, msg: messages.Message, t: float, data: bytes | None = None,
-              flush: bool = True) -> None:
-        """Record ``msg`` published on ``key`` at run time ``t`` (s); ``data``: its encoding
-        as received, when the caller has it (decoded and checked into ``msg``); ``flush``
-        False leaves handing the file to the OS to the caller's :meth:`flush`."""
-        if data is None:
-            data = msg.encode()
+    def write(self, key: str, msg: messages.Message, t: float) -> None:
+        """Record ``msg`` published on ``key`` at run time ``t`` (s)."""
+        self.add(key, type(msg), Envelope(msg.seq, msg.stamp), msg.encode(), t)
+
+    def add(self, key: str, cls: type[messages.Message], envelope: Envelope, data: bytes,
+            t: float, flush: bool = True) -> None:
+        """Record ``data``, a payload of ``cls`` with ``envelope`` (contract.envelope), as it
+        came on ``key`` at run time ``t`` (s); ``flush`` False leaves handing the file to the
+        OS to the caller's :meth:`flush`."""
         with self._lock:
             if self._closed:
                 raise RuntimeError(f"recording {self.path} is closed")
             channel = self._channel_of_key.get(key)
             if channel is None:
                 channel = self._channel_of_key[key] = self._file.channel(
-                    stream_key(key), msg.TYPE, json_schema(type(msg)))
-            self._file.add(channel, t, msg.stamp, msg.seq, data)
+                    stream_key(key), cls.TYPE, json_schema(cls))
+            self._file.add(channel, t, envelope.stamp, envelope.seq, data)
             if flush:
                 self._file.flush()
             self.count += 1

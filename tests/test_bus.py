@@ -94,6 +94,28 @@ def test_a_message_on_the_wrong_stream_or_an_unknown_key_is_dropped_and_counted(
         tap.close()
 
 
+def test_the_payload_tap_hands_over_every_key_s_bytes_as_they_came_and_nothing_else(zenoh_pair):
+    """The recorder's tap: no decoding (the recorder checks the envelope), so a made-up key and
+    a payload of the wrong type come through too; a tap is its bus's only subscription."""
+    a, _ = zenoh_pair
+    tap = ZenohBus("bustest", ZenohConfig(connect=(a.hub,)))
+    try:
+        seen = []
+        tap.subscribe_payloads(lambda k, p, t: seen.append((k, p)))
+        with pytest.raises(RuntimeError, match="only subscription"):
+            tap.subscribe("thumb/state", lambda k, m, t: None)
+        with pytest.raises(RuntimeError, match="only subscription"):
+            tap.subscribe_all(lambda k, m, t: None)
+        time.sleep(0.3)
+        wrong = DeviceState(seq=9, stamp=0.0).encode()
+        a._zs.put("teleop/bustest/master/object_cmd", wrong)
+        a._zs.put("teleop/bustest/made/up", b"not json")
+        assert _wait_for(lambda: len(seen) == 2, tap)
+        assert seen == [("master/object_cmd", wrong), ("made/up", b"not json")]
+    finally:
+        tap.close()
+
+
 def test_liveliness_tokens_appear_and_disappear(zenoh_pair):
     a, b = zenoh_pair
     events = []

@@ -8,12 +8,14 @@ raises DecodeError — never anything else, whatever the bytes.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import orjson
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from contract.envelope import envelope_of
 from contract.errors import DecodeError
 from contract.messages import MAX_ITEMS, MAX_PAYLOAD, Message, decode, message_types
 from contract.streams import BY_KEY, STREAMS
@@ -152,3 +154,46 @@ def test_every_stream_names_a_registered_type_and_each_key_once():
     assert len(BY_KEY) == len(STREAMS)
     registered = set(message_types().values())
     assert all(s.type in registered for s in STREAMS)
+
+
+# --- the envelope a recorder reads without decoding (contract.envelope) -------------------
+
+
+@settings(max_examples=300, deadline=None)
+@given(messages())
+def test_the_envelope_of_every_encoded_message_is_its_seq_and_stamp(msg):
+    assert envelope_of(msg.encode(), type(msg)) == (msg.seq, msg.stamp)
+    other = next(c for c in TYPES if c is not type(msg))
+    with pytest.raises(DecodeError, match=f"not a payload of type {other.TYPE}"):
+        envelope_of(msg.encode(), other)
+
+
+@settings(max_examples=400, deadline=None)
+@given(messages(), st.binary(max_size=24), st.integers(0, 400), st.integers(0, 24))
+def test_a_spliced_payload_gives_a_sane_envelope_or_a_decode_error(msg, junk, at, cut):
+    payload = msg.encode()
+    spliced = payload[:at] + junk + payload[at + cut:]
+    try:
+        seq, stamp = envelope_of(spliced, type(msg))
+    except DecodeError:
+        return
+    assert seq >= 0 and math.isfinite(stamp)
+
+
+def test_the_envelope_refuses_what_would_break_a_recording():
+    cls = message_types()["force_cmd"]
+    good = cls(seq=5, stamp=0.1).encode()
+    assert envelope_of(good, cls) == (5, 0.1)
+    head = cls.HEAD + b'"seq":'
+    for bad, reason in [
+        (head + b'5,"stamp":nan,"f_Nm":[0.0,0.0,0.0]}', "non-finite stamp"),
+        (head + b'5,"stamp":1e999,"f_Nm":[0.0,0.0,0.0]}', "non-finite stamp"),
+        (head + b'-1,"stamp":0.1,"f_Nm":[0.0,0.0,0.0]}', "negative seq"),
+        (head + b'"x","stamp":0.1}', "no readable seq and stamp"),
+        (head + b'5,"f_Nm":[0.0,0.0,0.0],"stamp":0.1}', "no readable seq and stamp"),
+        (head + b'5,"stamp":0.1,"f_Nm":[null,0.0,0.0]}', "null"),
+        (head + b'5,"stamp":0.1,"f_Nm":[0.0,0.0,0.0]', "not a payload of type force_cmd"),
+        (good + b" " * MAX_PAYLOAD, "bytes"),
+    ]:
+        with pytest.raises(DecodeError, match=reason):
+            envelope_of(bad, cls)

@@ -17,6 +17,7 @@ from mcap.reader import make_reader
 from contract import messages
 from contract.errors import InputError
 from contract.messages import DeviceState, MasterTelemetry, SlaveTelemetry, decode
+from teleop_app.record_tap import NOT_A_STREAM, RecordTap
 from teleop_app.record_writer import OffloadedRecorder
 from teleop_app.recording import McapRecorder, read_metadata, read_recording, stream_key
 
@@ -308,3 +309,28 @@ def test_encode_is_the_json_of_the_fields_behind_the_head():
     refuse_null(batch[0].encode())  # "null" in a string is a string
     with pytest.raises(ValueError, match="Out of range"):
         refuse_null(batch[1].encode_fields())
+
+
+def test_the_realtime_tap_stores_payloads_as_they_came_and_counts_what_it_refuses(tmp_path):
+    """The recorder's tap (teleop_app.record_tap): a run's payload is stored byte for byte
+    under its stream with its own seq, stamp and receipt time; a payload of another type, an
+    unknown key and a NaN are refused and counted by stream and reason; the file stays
+    readable."""
+    path, times = tmp_path / "r.mcap", iter([0.5, 0.6, 0.7, 0.8, 0.9])
+    good = DeviceState(seq=3, stamp=0.25, p_Nm=[0.01, -0.03, 0.0]).encode()
+    with McapRecorder(path) as rec:
+        tap = RecordTap(rec, lambda: next(times))
+        tap("thumb/state", good, 0.0)
+        tap("master/object_cmd", good, 0.0)  # a DeviceState on the object-command stream
+        tap("made/up", good, 0.0)
+        tap("index/state", good.replace(b'"stamp":0.25', b'"stamp":NaN'), 0.0)
+        tap("index/state", good.replace(b"0.01", b"null"), 0.0)
+    assert tap.refused == {("master/object_cmd", "not a payload of type object_cmd"): 1,
+                           ("made/up", NOT_A_STREAM): 1,
+                           ("index/state", "a negative seq or a non-finite stamp"): 1,
+                           ("index/state", "a null (NaN/inf) or not JSON"): 1}
+    with path.open("rb") as fh:
+        (_, channel, record), = make_reader(fh).iter_messages()
+    assert (channel.topic, record.data, record.sequence) == ("thumb/state", good, 3)
+    assert (record.publish_time, record.log_time) == (250_000_000, 500_000_000)
+    assert [(k, m.seq) for k, m, _ in read_recording(path)] == [("thumb/state", 3)]

@@ -41,7 +41,7 @@ _QUEUE = 1 << 16  # samples a subscriber's channel holds before Zenoh waits
 #: ahead; two hosts' clocks must agree to within it)
 START_WINDOW_S = 5.0
 
-TapHandler = Callable[[str, Message, float, bytes], None]
+PayloadHandler = Callable[[str, bytes, float], None]
 """``handler(key, msg, t, payload)``: a tap that also gets the bytes as received."""
 LivelinessHandler = Callable[[str, bool], None]
 """``handler(node, alive)`` for every liveliness token that appears or disappears."""
@@ -130,7 +130,8 @@ class ZenohBus(Bus):
         self._subscribers: list[zenoh.Subscriber] = []
         self._live: collections.deque = collections.deque()
         self._handlers: dict[str, list[tuple[Handler, Impairment | None]]] = {}
-        self._catch_all: list[tuple[Callable, bool]] = []
+        self._tap_messages: Handler | None = None
+        self._tap_payloads: PayloadHandler | None = None
         self._live_handlers: list[LivelinessHandler] = []
         self._line = DelayLine()
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -158,8 +159,8 @@ class ZenohBus(Bus):
         self._declared.append(sub)
 
     def subscribe(self, key: str, handler: Handler) -> None:
-        if self._catch_all:
-            raise RuntimeError("a recorder tap (subscribe_all) takes no other subscriptions")
+        if self._tapped:
+            raise RuntimeError("a tap of every stream is a bus's only subscription")
         if key not in self._handlers:
             self._handlers[key] = []
             self._declare(self.prefix + key)
@@ -167,17 +168,47 @@ class ZenohBus(Bus):
         imp = Impairment(self.network, self.seed, key) if impaired else None
         self._handlers[key].append((handler, imp))
 
-    def subscribe_all(self, handler: Handler | TapHandler, with_payload: bool = False) -> None:
-        """Every data stream of the session, unimpaired (the recorder's tap); with
-        ``with_payload`` the handler also gets the received bytes, ``handler(key, msg, t,
-        payload)`` (a recorder writes them as they came instead of encoding ``msg`` again)."""
-        if self._handlers:
-            raise RuntimeError("a recorder tap (subscribe_all) takes no other subscriptions")
-        if not self._catch_all:
-            self._declare(self.prefix + "*/*")
-        self._catch_all.append((handler, with_payload))
+    def subscribe_all(self, handler: Handler) -> None:
+        """Every data stream of the session, decoded and unimpaired (the dashboard's tap)."""
+        self._tap()
+        self._tap_messages = handler
+
+    def subscribe_payloads(self, handler: PayloadHandler) -> None:
+        """Every data stream of the session as the bytes that came, ``handler(key, payload,
+        t)``, undecoded (the recorder's tap: it stores them, contract.envelope)."""
+        self._tap()
+        self._tap_payloads = handler
+
+    @property
+    def _tapped(self) -> bool:
+        return self._tap_messages is not None or self._tap_payloads is not None
+
+    def _tap(self) -> None:
+        if self._handlers or self._tapped:
+            raise RuntimeError("a tap of every stream is a bus's only subscription")
+        self._declare(self.prefix + "*/*")
 
     def poll(self, t: float) -> int:
+        if self._tap_payloads is not None:
+            n = self._poll_payloads(self._tap_payloads, t)
+        else:
+            n = self._poll_messages(t)
+        n += self._line.deliver_due(t)
+        while self._live:
+            node, alive = self._live.popleft()
+            for live_handler in self._live_handlers:
+                live_handler(node, alive)
+        return n
+
+    def _poll_payloads(self, tap: PayloadHandler, t: float) -> int:
+        n, cut = 0, len(self.prefix)
+        for sub in self._subscribers:
+            while (sample := sub.try_recv()) is not None:
+                tap(str(sample.key_expr)[cut:], sample.payload.to_bytes(), t)
+                n += 1
+        return n
+
+    def _poll_messages(self, t: float) -> int:
         n, cut = 0, len(self.prefix)
         for sub in self._subscribers:
             while (sample := sub.try_recv()) is not None:
@@ -194,11 +225,8 @@ class ZenohBus(Bus):
                     continue
                 if sample.attachment is not None:
                     self._note_origin(key, msg.seq, sample.attachment.to_bytes())
-                for tap, with_payload in self._catch_all:
-                    if with_payload:
-                        tap(key, msg, t, payload)
-                    else:
-                        tap(key, msg, t)
+                if self._tap_messages is not None:
+                    self._tap_messages(key, msg, t)
                     n += 1
                 for handler, imp in self._handlers.get(key, ()):
                     if imp is None:
@@ -206,11 +234,6 @@ class ZenohBus(Bus):
                         n += 1
                     else:
                         self._line.offer(key, msg, t, imp, handler)
-        n += self._line.deliver_due(t)
-        while self._live:
-            node, alive = self._live.popleft()
-            for live_handler in self._live_handlers:
-                live_handler(node, alive)
         return n
 
     def _note_origin(self, key: str, seq: int, attachment: bytes) -> None:
