@@ -56,7 +56,12 @@ class ParamError(InputError, ValueError):
 
 class DecodeError(TeleopError, ValueError):
     """A payload that is not a valid message of this schema (dropped and counted, never
-    fatal)."""
+    fatal). ``reason`` is the kind of fault without the payload's values, the same for every
+    payload refused for it (what receivers count by); the message adds the details."""
+
+    def __init__(self, message: str, reason: str | None = None) -> None:
+        super().__init__(message)
+        self.reason = message if reason is None else reason
 
 
 class DeviceError(TeleopError, RuntimeError):

@@ -215,6 +215,8 @@ def _check_of(f: dataclasses.Field) -> Check:
         return _numbers(n or None)
     if text == "dict[str, float]":
         return _mapping(_number)
+    if text == "dict[str, int]":
+        return _mapping(_integer)
     if text == "dict[str, str]":
         return _mapping(_string)
     if text == "dict[str, list[float]]":
@@ -241,12 +243,13 @@ def decode(payload: bytes | str) -> Message:
     decoded message never holds a non-finite value.
     """
     if len(payload) > MAX_PAYLOAD:
-        raise DecodeError(f"payload of {len(payload)} bytes (at most {MAX_PAYLOAD})")
+        raise DecodeError(f"payload of {len(payload)} bytes (at most {MAX_PAYLOAD})",
+                          "too large")
     try:
         d = orjson.loads(payload)
     except orjson.JSONDecodeError as exc:
         kind = "non-finite value" if "infinity" in str(exc) else "not JSON"
-        raise DecodeError(f"{kind}: {exc}") from exc
+        raise DecodeError(f"{kind}: {exc}", kind) from exc
     if type(d) is not dict:
         raise DecodeError("not a JSON object")
     type_name = d.pop("type", None)
@@ -260,17 +263,20 @@ def decode(payload: bytes | str) -> Message:
     for name, value in d.items():
         check = checks.get(name)
         if check is None:
-            raise DecodeError(f"{cls.TYPE}: unknown field {name!r:.40}")
+            raise DecodeError(f"{cls.TYPE}: unknown field {name!r:.40}",
+                              f"{cls.TYPE}: unknown field")
         if type(value) is not float or check is not _number:  # floats pass as they are
             try:
                 d[name] = check(value)
             except DecodeError as exc:
-                raise DecodeError(f"{cls.TYPE}.{name}: {exc}") from None
+                raise DecodeError(f"{cls.TYPE}.{name}: {exc}",
+                                  f"{cls.TYPE}.{name}: wrong type or size") from None
         present += name in required
     if present != len(required):
-        raise DecodeError(f"{cls.TYPE} lacks {sorted(required - d.keys())}")
+        raise DecodeError(f"{cls.TYPE} lacks {sorted(required - d.keys())}",
+                          f"{cls.TYPE}: a required field missing")
     if d["seq"] < 0:
-        raise DecodeError(f"{cls.TYPE}: seq {d['seq']} is negative")
+        raise DecodeError(f"{cls.TYPE}: seq {d['seq']} is negative", f"{cls.TYPE}: negative seq")
     return cls(**d)
 
 
@@ -418,3 +424,6 @@ class LoopStats(Message):
     duplicates: int = 0  # input messages whose seq was already held (dropped)
     reordered: int = 0  # input messages older than the one held (dropped)
     gaps: int = 0  # input messages never seen (seq gaps: lost on the way)
+    #: payloads refused on arrival, "<stream>: <reason>" -> count (DecodeError.reason)
+    rejected: dict[str, int] = field(default_factory=dict)
+    resyncs: int = 0  # input streams followed to a restarted (older seq, newer stamp) numbering

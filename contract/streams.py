@@ -25,6 +25,9 @@ DEVICES: tuple[str, ...] = ("thumb", "index")
 MASTER = "master"
 SLAVE = "slave"
 RECORDER = "recorder"
+#: why a receiver refuses a payload before decoding its fields (besides DecodeError.reason)
+NOT_A_STREAM = "not a stream of the run"
+WRONG_TYPE = "not the stream's type"
 #: the roles whose node a runner steps (a realtime run adds the recorder process)
 STEPPING_ROLES: tuple[str, ...] = (*DEVICES, MASTER, SLAVE)
 #: every process of a realtime run

@@ -33,9 +33,12 @@ class HealthPanel(QtWidgets.QGroupBox):
         self.states: dict[str, str] = {}
 
     def show_health(
-        self, health: dict[str, NodeHealth], faults: dict[str, dict[str, str]]
+        self, health: dict[str, NodeHealth], faults: dict[str, dict[str, str]],
+        rejected: dict[str, dict[str, int]] | None = None,
     ) -> None:
-        """``faults``: per node, the stale inputs its latest LoopStats reports."""
+        """``faults``: per node, the stale inputs its latest LoopStats reports; ``rejected``:
+        the payloads it refused on arrival, ``"<stream>: <reason>"`` -> count."""
+        rejected = rejected or {}
         for node, h in health.items():
             label = self.labels.get(node)
             if label is None:
@@ -47,7 +50,11 @@ class HealthPanel(QtWidgets.QGroupBox):
             node_faults = faults.get(node, {})
             fault = "".join(f"<br>&nbsp;&nbsp;fault: {k} {v.split(':', 1)[0]}"
                             for k, v in node_faults.items())
-            label.setToolTip("\n".join(f"{k}: {v}" for k, v in node_faults.items()))
+            refused = rejected.get(node, {})
+            if refused:
+                fault += f"<br>&nbsp;&nbsp;rejected {sum(refused.values())} input payloads"
+            label.setToolTip("\n".join([*(f"{k}: {v}" for k, v in node_faults.items()),
+                                        *(f"rejected {n}× {k}" for k, n in refused.items())]))
             label.setText(f"<span style='color:{color}'>●</span> <b>{node}</b>: "
                           f"<span style='color:{color}'>{text}</span>"
                           f"<span style='color:{HEALTH_COLORS['gone']}'>{fault}</span>")
@@ -161,9 +168,11 @@ class DashboardWindow(QtWidgets.QMainWindow):
             self.grid.redraw(self.model, self.view)
             self.grid.follow(now, span, self.model.t_first)
         self._sync_streams()
-        faults = {key.split("/", 1)[0]: h.latest.faults for key, h in
-                  self.model.of_type("loop_stats") if getattr(h.latest, "faults", None)}
-        self.health.show_health(self.model.health(now), faults)
+        stats = {key.split("/", 1)[0]: h.latest for key, h in self.model.of_type("loop_stats")}
+        self.health.show_health(
+            self.model.health(now),
+            {node: s.faults for node, s in stats.items() if getattr(s, "faults", None)},
+            {node: s.rejected for node, s in stats.items() if getattr(s, "rejected", None)})
         self.frame_ms.append(1e3 * (time.perf_counter() - start))
         self.status.setText(
             f"t = {now:.2f} s · frame {self.frame_ms[-1]:.1f} ms · "

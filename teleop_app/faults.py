@@ -15,6 +15,11 @@ configuration, works across machines).
 - A stream not received yet is ``None`` without a fault (a dead publisher is seen by its
   liveliness); its limit is known from its second message on.
 - A publisher whose liveliness token is gone makes all its streams stale at once.
+- A message stamped more than ``CLOCK_SKEW_S`` after its receipt is refused ("stamp from
+  the future"): two hosts' clocks must agree to within it (the start announcement has the
+  same window). An older ``seq`` with a newer ``stamp`` than the held message means the
+  publisher's numbering restarted (or the held message had jumped ahead): the stream follows
+  it (counted as a resync) instead of refusing every message after a jump.
 
 A stale input is passed to the node as ``None`` at once (the master station fades its
 forces within 20 ms, the slave holds its last target). It becomes a *fault of the run*
@@ -34,6 +39,8 @@ from typing import NamedTuple
 from teleop_app.impairment import REORDER_HOLD_S, NetworkConfig
 
 STALE_PERIODS = 3.0
+#: how far two hosts' clocks may disagree: a start time or a stamp further ahead is refused
+CLOCK_SKEW_S = 5.0
 FAULT_STALE_MIN_S = 0.25
 LOSS_RUN_PROBABILITY = 1e-9
 

@@ -44,7 +44,7 @@ from contract.node import Node
 from contract.streams import RECORDER, ROLES, TRACE, TRACE_END, stats_key
 from contract.streams import key as stream_key
 from teleop_app.bus.credentials import load as load_credentials
-from teleop_app.bus.inbox import Inbox
+from teleop_app.bus.inbox import FUTURE_STAMP, Inbox
 from teleop_app.bus.mesh import LAUNCHER, peers_of
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
 from teleop_app.rate_loop import (
@@ -171,10 +171,13 @@ class NodeRunner:
 
     def publish_stats(self, t: float) -> None:
         msg = self.stats.report({k: f.reason for k, f in self.inbox.faults.items()})
-        counters = self.inbox.counters().values()
-        msg.duplicates = sum(c["duplicates"] for c in counters)
-        msg.reordered = sum(c["reordered"] for c in counters)
-        msg.gaps = sum(c["gaps"] for c in counters)
+        counters = self.inbox.counters()
+        for name in ("duplicates", "reordered", "gaps", "resyncs"):
+            setattr(msg, name, sum(c[name] for c in counters.values()))
+        rejected = {f"{key}: {reason}": n for (key, reason), n in self.bus.rejected.items()}
+        rejected.update((f"{key}: {FUTURE_STAMP}", c["future"])
+                        for key, c in counters.items() if c["future"])
+        msg.rejected = rejected
         self._stats_seq += 1
         msg.seq, msg.stamp = self._stats_seq, t
         self.bus.publish(self._stats_key, msg)

@@ -12,10 +12,8 @@ from collections.abc import Callable
 
 from contract.envelope import envelope_of
 from contract.errors import DecodeError
-from contract.streams import BY_KEY
+from contract.streams import BY_KEY, NOT_A_STREAM
 from teleop_app.recording import McapRecorder
-
-NOT_A_STREAM = "not a stream of the run"
 
 
 class RecordTap:
@@ -34,6 +32,6 @@ class RecordTap:
                 raise DecodeError(NOT_A_STREAM)
             envelope = envelope_of(payload, stream.type)
         except DecodeError as exc:
-            self.refused[key, str(exc)] += 1
+            self.refused[key, exc.reason] += 1
             return
         self.recorder.add(key, stream.type, envelope, payload, self.clock(), flush=False)

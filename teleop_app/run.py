@@ -181,6 +181,7 @@ def format_summary(summary: dict[str, Any], out_dir: Path) -> str:
             line += (f", period error p99 {s['period_err_p99_ms']:.3f} ms, "
                      f"late {100 * s['late_share']:.2f} %, overruns {s['overruns']}")
         lines.append(line)
+        lines += [f"    rejected {n}× {what}" for what, n in s.get("rejected", {}).items()]
     rtf = summary["runner"].get("real_time_factor")
     if rtf:
         lines.append(f"  simulated {summary['runner']['simulated_s']:g} s in "

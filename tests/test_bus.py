@@ -5,6 +5,7 @@ import time
 import pytest
 
 from contract.messages import DeviceState, ObjectCommand
+from contract.streams import NOT_A_STREAM, WRONG_TYPE
 from teleop_app.bus.inbox import Inbox
 from teleop_app.bus.memory import MemoryBus
 from teleop_app.bus.zenoh_bus import ZenohBus, ZenohConfig
@@ -73,6 +74,9 @@ def test_undecodable_payloads_are_dropped_and_counted(zenoh_pair):
     a.publish("thumb/state", DeviceState(seq=1, stamp=0.0))
     assert _wait_for(lambda: inbox.read(time.perf_counter())["thumb/state"] is not None, b)
     assert b.dropped_decode == 3
+    assert b.rejected == {("thumb/state", "not JSON"): 1,
+                          ("thumb/state", "schema version is not 1"): 1,
+                          ("thumb/state", "unknown message type"): 1}
 
 
 def test_a_message_on_the_wrong_stream_or_an_unknown_key_is_dropped_and_counted(zenoh_pair):
@@ -89,7 +93,7 @@ def test_a_message_on_the_wrong_stream_or_an_unknown_key_is_dropped_and_counted(
         a.publish("master/object_cmd", ObjectCommand(seq=1, stamp=0.0))
         assert _wait_for(lambda: seen, tap)
         assert seen == [("master/object_cmd", "ObjectCommand")]
-        assert tap.dropped_decode == 2
+        assert tap.rejected == {("master/object_cmd", WRONG_TYPE): 1, ("made/up", NOT_A_STREAM): 1}
     finally:
         tap.close()
 

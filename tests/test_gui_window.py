@@ -165,6 +165,21 @@ def test_a_node_that_disappears_is_shown_stale(qtbot):
     assert _panel(window, OpeningPanel).curves["d_m"].xData.max() == pytest.approx(3.0)
 
 
+def test_a_node_that_refused_payloads_says_so_per_stream_and_reason(qtbot):
+    model = DataModel(max_rate_hz=None)
+    window = _window(qtbot, model, span_s=5.0)
+    model.feed_many(synthetic.synthetic_run(duration_s=1.0, rate_hz=100.0))
+    model.feed("slave/loop_stats", synthetic.LoopStats(
+        node="slave", seq=1, stamp=1.0,
+        rejected={"master/object_cmd: not the stream's type": 2,
+                  "master/object_cmd: object_cmd.o_m: wrong type or size": 1}), 1.0)
+    window.tick()
+    label = window.health.labels["slave"]
+    assert "rejected 3 input payloads" in label.text()
+    assert "rejected 2× master/object_cmd: not the stream's type" in label.toolTip()
+    assert "rejected" not in window.health.labels["master"].text()
+
+
 def test_export_png_and_bad_cli_input(tmp_path, qtbot, recording):
     window = _window(qtbot, model_of(recording), replay=True)
     window.tick()

@@ -6,7 +6,7 @@ import pytest
 from contract.messages import ObjectCommand
 from teleop_app.bus.base import DelayLine
 from teleop_app.bus.inbox import Inbox
-from teleop_app.faults import stale_limit_s
+from teleop_app.faults import CLOCK_SKEW_S, stale_limit_s
 from teleop_app.impairment import REORDER_HOLD_S, Impairment, NetworkConfig
 
 
@@ -87,7 +87,31 @@ def test_reordered_and_duplicated_messages_are_detected_by_seq():
         newest.append(held.seq if held else 0)
     c = inbox.counters()["master/object_cmd"]
     assert c["duplicates"] > 100 and c["reordered"] > 100
+    assert c["resyncs"] == c["future"] == 0  # reordering never looks like a restart
     assert all(b >= a for a, b in zip(newest, newest[1:], strict=False))  # never goes back
+
+
+def test_a_seq_jump_or_a_restarted_publisher_does_not_lock_the_stream_out():
+    """One message with seq + 10**6 (a publisher's bug) is taken, and the next real message
+    (older seq, newer stamp) resynchronises the stream instead of being refused as
+    reordered for ever; a restarted publisher (seq from 1 again) likewise; a stamp more than
+    CLOCK_SKEW_S after its receipt is refused, so no message can hold the stream that long."""
+    key = "master/object_cmd"
+    inbox = Inbox([key])
+    for i in range(1, 11):
+        inbox.offer(key, ObjectCommand(seq=i, stamp=i * 0.005), i * 0.005)
+    inbox.offer(key, ObjectCommand(seq=10**6, stamp=0.052), 0.052)
+    inbox.offer(key, ObjectCommand(seq=11, stamp=0.055), 0.055)
+    assert inbox.read(0.055)[key].seq == 11
+    inbox.offer(key, ObjectCommand(seq=10, stamp=0.050), 0.056)  # a late one: still reordered
+    inbox.offer(key, ObjectCommand(seq=1, stamp=0.060), 0.060)  # the publisher restarted
+    inbox.offer(key, ObjectCommand(seq=2, stamp=0.065), 0.065)
+    inbox.offer(key, ObjectCommand(seq=3, stamp=0.070 + CLOCK_SKEW_S + 0.1), 0.070)
+    inbox.offer(key, ObjectCommand(seq=4, stamp=0.075), 0.075)
+    assert inbox.read(0.075)[key].seq == 4
+    c = inbox.counters()[key]
+    assert (c["resyncs"], c["reordered"], c["future"]) == (2, 1, 1)
+    assert c["gaps"] == 10**6 - 11 + 1  # the jump's gap is counted, once
 
 
 def test_stale_limit_under_loss_and_outage():

@@ -42,6 +42,8 @@ def _value(f: dataclasses.Field) -> st.SearchStrategy:
         return st.dictionaries(NAMES, FLOATS, max_size=4)
     if text == "dict[str, str]":
         return st.dictionaries(NAMES, st.text(max_size=20), max_size=4)
+    if text == "dict[str, int]":
+        return st.dictionaries(NAMES, st.integers(0, 2**40), max_size=4)
     if text == "dict[str, list[float]]":
         return st.dictionaries(NAMES, st.lists(FLOATS, min_size=3, max_size=3), max_size=5)
     raise AssertionError(f"no strategy for {text}")
@@ -78,7 +80,7 @@ def _wrong_for(f: dataclasses.Field, value: object) -> bool:
     if text.startswith("dict"):
         if type(value) is not dict or len(value) > MAX_ITEMS:
             return True
-        item = {"dict[str, float]": "float", "dict[str, str]": "str",
+        item = {"dict[str, float]": "float", "dict[str, str]": "str", "dict[str, int]": "int",
                 "dict[str, list[float]]": "list[float]"}[text]
         inner = dataclasses.field(default_factory=list)
         inner.type, inner.name = item, f.name

@@ -17,7 +17,8 @@ from mcap.reader import make_reader
 from contract import messages
 from contract.errors import InputError
 from contract.messages import DeviceState, MasterTelemetry, SlaveTelemetry, decode
-from teleop_app.record_tap import NOT_A_STREAM, RecordTap
+from contract.streams import NOT_A_STREAM
+from teleop_app.record_tap import RecordTap
 from teleop_app.record_writer import OffloadedRecorder
 from teleop_app.recording import McapRecorder, read_metadata, read_recording, stream_key
 

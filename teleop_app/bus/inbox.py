@@ -2,7 +2,10 @@
 
 One inbox per node. ``offer`` is the bus handler: it keeps a message only when its ``seq``
 is newer than the one held (a repeated ``seq`` is a duplicate, an older one arrived out of
-order; both are counted and ignored). ``read(t)`` gives the node its inputs: the newest
+order; both are counted and ignored), except that an older ``seq`` with a newer ``stamp``
+is a publisher whose numbering restarted or had jumped ahead (followed, counted as a
+resync), and a stamp more than ``CLOCK_SKEW_S`` after its receipt is refused
+(``rejected``). ``read(t)`` gives the node its inputs: the newest
 message, or ``None`` when never received, stale or its publisher is gone (see
 ``teleop_app.faults``).
 """
@@ -14,9 +17,11 @@ from collections.abc import Iterable
 
 from contract.messages import Message
 from contract.streams import IMPAIRED
-from teleop_app.faults import FAULT_STALE_MIN_S, Fault, stale_limit
+from teleop_app.faults import CLOCK_SKEW_S, FAULT_STALE_MIN_S, Fault, stale_limit
 from teleop_app.impairment import NetworkConfig
 
+#: the reason a message stamped after its receipt by more than CLOCK_SKEW_S is refused
+FUTURE_STAMP = "stamp from the future"
 _EPS_S = 1e-6  # exactly 3 periods old is still fresh, whatever the float rounding
 _FAULT_MIN_S = FAULT_STALE_MIN_S + _EPS_S
 
@@ -24,7 +29,7 @@ _FAULT_MIN_S = FAULT_STALE_MIN_S + _EPS_S
 class _Stream:
     __slots__ = (
         "key", "node", "terms", "msg", "t_receipt", "first", "limit_s", "fault_s",
-        "duplicates", "reordered", "gaps", "stale_cycles",
+        "duplicates", "reordered", "gaps", "stale_cycles", "resyncs", "future",
     )
 
     def __init__(self, key: str, network: NetworkConfig | None) -> None:
@@ -37,6 +42,7 @@ class _Stream:
         self.limit_s = math.inf  # until the period is known
         self.fault_s = math.inf
         self.duplicates = self.reordered = self.gaps = self.stale_cycles = 0
+        self.resyncs = self.future = 0
 
 
 class Inbox:
@@ -66,19 +72,26 @@ class Inbox:
         if s is None:
             return
         seq, held = msg.seq, s.msg
+        if msg.stamp > t + CLOCK_SKEW_S:
+            s.future += 1
+            return
+        resync = False
         if held is not None:
             last = held.seq
             if seq <= last:
-                if seq == last:
-                    s.duplicates += 1
-                else:
-                    s.reordered += 1
-                return
-            if seq > last + 1:
+                if seq == last or msg.stamp <= held.stamp:
+                    if seq == last:
+                        s.duplicates += 1
+                    else:
+                        s.reordered += 1
+                    return
+                s.resyncs += 1
+                resync = True
+            elif seq > last + 1:
                 s.gaps += seq - last - 1
         s.msg, s.t_receipt = msg, t
         first = s.first
-        if first is None:
+        if first is None or resync:
             s.first = (seq, msg.stamp)
         elif seq > first[0] and msg.stamp > first[1]:
             limit = s.terms.of((msg.stamp - first[1]) / (seq - first[0])) + _EPS_S
@@ -126,10 +139,11 @@ class Inbox:
             self.faults[s.key] = Fault(s.node, s.key, reason)
 
     def counters(self) -> dict[str, dict[str, int]]:
-        """Duplicates, out-of-order, missing (seq gaps) messages and stale cycles per stream."""
+        """Duplicates, out-of-order, missing (seq gaps) messages, stale cycles, resyncs and
+        refused future stamps per stream."""
         return {
             k: {"duplicates": s.duplicates, "reordered": s.reordered, "gaps": s.gaps,
-                "stale_cycles": s.stale_cycles}
+                "stale_cycles": s.stale_cycles, "resyncs": s.resyncs, "future": s.future}
             for k, s in self._streams.items()
         }
 

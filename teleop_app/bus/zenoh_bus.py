@@ -27,10 +27,11 @@ from dataclasses import dataclass
 import zenoh
 
 from contract.messages import DecodeError, Message, decode
-from contract.streams import BY_KEY, IMPAIRED
+from contract.streams import BY_KEY, IMPAIRED, NOT_A_STREAM, WRONG_TYPE
 from teleop_app.bus.base import Bus, DelayLine, Handler
 from teleop_app.bus.credentials import Credentials, access_control
 from teleop_app.bus.mesh import LAUNCHER, run_zid
+from teleop_app.faults import CLOCK_SKEW_S
 from teleop_app.impairment import Impairment, NetworkConfig
 
 log = logging.getLogger(__name__)
@@ -39,10 +40,10 @@ _ORIGINS_KEPT = 256  # trace origins remembered per stream (covers any delay lin
 _QUEUE = 1 << 16  # samples a subscriber's channel holds before Zenoh waits
 #: a start announcement is accepted only this close to now (the launcher announces 0.3 s
 #: ahead; two hosts' clocks must agree to within it)
-START_WINDOW_S = 5.0
+START_WINDOW_S = CLOCK_SKEW_S
 
 PayloadHandler = Callable[[str, bytes, float], None]
-"""``handler(key, msg, t, payload)``: a tap that also gets the bytes as received."""
+"""``handler(key, payload, t)``: a tap of the bytes as received."""
 LivelinessHandler = Callable[[str, bool], None]
 """``handler(node, alive)`` for every liveliness token that appears or disappears."""
 
@@ -124,7 +125,8 @@ class ZenohBus(Bus):
         self.prefix = _prefix(session)
         self.network = network or NetworkConfig()
         self.seed = seed
-        self.dropped_decode = 0
+        #: payloads refused on arrival by (stream key, DecodeError.reason)
+        self.rejected: collections.Counter[tuple[str, str]] = collections.Counter()
         self._zs = zenoh.open((config or ZenohConfig()).to_zenoh())
         self._closed = False
         self._subscribers: list[zenoh.Subscriber] = []
@@ -180,6 +182,11 @@ class ZenohBus(Bus):
         self._tap_payloads = handler
 
     @property
+    def dropped_decode(self) -> int:
+        """Payloads refused on arrival, all streams and reasons."""
+        return self.rejected.total()
+
+    @property
     def _tapped(self) -> bool:
         return self._tap_messages is not None or self._tap_payloads is not None
 
@@ -214,14 +221,16 @@ class ZenohBus(Bus):
             while (sample := sub.try_recv()) is not None:
                 key = str(sample.key_expr)[cut:]
                 try:
-                    payload = sample.payload.to_bytes()
-                    msg = decode(payload)
                     stream = BY_KEY.get(key)
-                    if stream is None or type(msg) is not stream.type:
-                        raise DecodeError(f"{msg.TYPE} is not a message of stream {key}")
+                    if stream is None:
+                        raise DecodeError(f"{key} is not a stream of the run", NOT_A_STREAM)
+                    msg = decode(sample.payload.to_bytes())
+                    if type(msg) is not stream.type:
+                        raise DecodeError(f"{msg.TYPE} is not a message of stream {key}",
+                                          WRONG_TYPE)
                 except DecodeError as exc:
-                    self.dropped_decode += 1
-                    log.debug("dropped undecodable payload on %s: %s", key, exc)
+                    self.rejected[key, exc.reason] += 1
+                    log.debug("dropped a payload on %s: %s", key, exc)
                     continue
                 if sample.attachment is not None:
                     self._note_origin(key, msg.seq, sample.attachment.to_bytes())
