@@ -239,11 +239,17 @@ def run_recorder(
 ) -> int:
     """Record every stream of the session until stopped; the MCAP is finalised on every path."""
     from teleop_app.record_tap import RecordTap
-    from teleop_app.recording import RECORDING, McapRecorder, recording_metadata
+    from teleop_app.recording import (
+        RECORDER_STATS,
+        RECORDING,
+        McapRecorder,
+        recording_metadata,
+    )
 
     clock = RunClock()
     bus = ZenohBus(session, zconf)
-    # Zenoh's receive threads keep the priority they inherited (nothing is lost under load);
+    # Zenoh's receive threads keep the priority they inherited (nothing is lost under load;
+    # they copy each payload out of Zenoh's buffers, ZenohBus.subscribe_payloads);
     # checking and writing run below every loop and Zenoh thread of the run but above
     # ordinary processes: as an ordinary thread a busy host (a test suite beside the run)
     # starved it until a short run's recording held none of the master's forces
@@ -251,7 +257,7 @@ def run_recorder(
         ordinary_priority()
     recorder = McapRecorder(out_dir / RECORDING, recording_metadata(scenario, "realtime"))
     try:
-        tap = RecordTap(recorder, clock)
+        tap = RecordTap(recorder, lambda t_receipt: t_receipt - clock.t0)
         bus.subscribe_payloads(tap)
         bus.watch_liveliness(_liveliness_handler(stop, lambda node, lost: None))
         if not _linked_to_the_run(bus, session, RECORDER, stop):
@@ -267,11 +273,11 @@ def run_recorder(
             bus.poll(clock())
             recorder.flush()
         bus.poll(clock())
-        log.info("recorder: %d messages, %d refused, %.0f %% of a core", recorder.count,
-                 tap.refused.total(),
+        stats = tap.metadata(bus.rejected)
+        recorder.metadata(RECORDER_STATS, stats)
+        log.info("recorder: %d messages, %s refused, %.0f %% of a core", recorder.count,
+                 stats["refused"],
                  100 * (time.process_time() - cpu0) / max(time.perf_counter() - wall0, 1e-9))
-        for (key, reason), n in sorted(tap.refused.items()):
-            log.warning("recorder: refused %d on %s: %s", n, key, reason)
         return ExitCode.OK
     finally:
         try:

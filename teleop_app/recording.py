@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from mcap.exceptions import McapError
+from mcap.reader import make_reader
 from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
@@ -32,10 +33,14 @@ from contract.errors import InputError
 
 log = logging.getLogger(__name__)
 
-#: Uncompressed bytes per chunk: about 30 ms of a full 1 kHz run, the most a crash can lose.
-CHUNK_SIZE = 32 * 1024
+#: Uncompressed bytes per chunk: about 0.1 s of a full 1 kHz run (2.4 MB/s), the most a
+#: crash of the recorder itself can lose. The writer keeps one index entry per chunk until
+#: the summary: 32 KiB chunks grew the recorder by 4.2 MB per minute of run, 256 KiB by 0.2.
+CHUNK_SIZE = 256 * 1024
 #: MCAP metadata record holding the run description (scenario, versions, session).
 METADATA_NAME = "teleop"
+#: MCAP metadata record the realtime recorder writes at the end (its own statistics)
+RECORDER_STATS = "recorder"
 PROFILE = ""  # no ROS profile: plain JSON messages
 #: the recording's file name in a run's output directory
 RECORDING = "recording.mcap"
@@ -107,6 +112,10 @@ class McapFile:
         self._writer.add_message(channel, max(0, round(t * 1e9)), data,
                                  max(0, round(stamp * 1e9)), seq & 0xFFFFFFFF)
 
+    def metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """A metadata record ``name`` (indexed in the summary: found without a full read)."""
+        self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
+
     def flush(self) -> None:
         """Hand what is written to the OS (cheap unless a chunk was just finished)."""
         self._file.flush()
@@ -160,6 +169,13 @@ class McapRecorder:
             if flush:
                 self._file.flush()
             self.count += 1
+
+    def metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Add a metadata record ``name`` (e.g. the recorder's own statistics at the end)."""
+        with self._lock:
+            if self._closed:
+                raise RuntimeError(f"recording {self.path} is closed")
+            self._file.metadata(name, data)
 
     def flush(self) -> None:
         """Hand what is written to the OS (a killed process then loses at most the open
@@ -231,6 +247,23 @@ def read_metadata(path: str | Path) -> dict[str, str]:
         if isinstance(record, Message | Schema):
             break
     return {}
+
+
+def read_recorder_stats(path: str | Path) -> dict[str, Any]:
+    """The realtime recorder's own statistics, written at the end of the recording: messages
+    stored, refused ones (``"<stream>: <reason>"`` -> count) and the per-minute backlog
+    (teleop_app.record_tap); empty for a lockstep recording or one cut short."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            found = [m for m in make_reader(fh).iter_metadata() if m.name == RECORDER_STATS]
+    except (OSError, McapError, EOFError, struct.error, ValueError):
+        return {}
+    if not found:
+        return {}
+    data = found[-1].metadata
+    return {"messages": int(data["messages"]), "refused": json.loads(data["refused"]),
+            "backlog": json.loads(data["backlog"])}
 
 
 def check_recording(path: str | Path) -> Path:

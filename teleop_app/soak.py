@@ -8,7 +8,9 @@ minute), and the recorder's receipt lag (log time − stamp of the thumb samples
 The verdict passes when the run ended without a fault, every process's memory grew by less
 than ``MAX_GROWTH_MB_PER_MIN`` over the second half of the run, every sample the thumb device
 published is in the recording, and the recorder's lag p99 stayed below ``MAX_LAG_S`` after
-the first ``SETTLE_S``. Writes ``DIR/soak.json``; exit 0 when it passes, 1 when it does not.
+the first ``SETTLE_S``, as did its backlog (how long a received message waited to be written,
+from the recording's ``recorder`` metadata), and the recorder refused nothing. Writes
+``DIR/soak.json``; exit 0 when it passes, 1 when it does not.
 """
 
 from __future__ import annotations
@@ -90,6 +92,7 @@ def _growth_mb_per_min(samples: list[dict[str, Any]]) -> dict[str, float]:
 def soak(minutes: float, out_dir: Path) -> dict[str, Any]:
     """Run ``hold`` for ``minutes`` in realtime and judge it (module doc)."""
     from teleop_app.launcher import run_realtime
+    from teleop_app.recording import read_recorder_stats
 
     memory: list[dict[str, Any]] = []
     done = threading.Event()
@@ -110,17 +113,23 @@ def soak(minutes: float, out_dir: Path) -> dict[str, Any]:
                           on_started=on_started)
     done.set()
     report = _per_minute(result.recording) if result.recording.exists() else {}
+    recorder = read_recorder_stats(result.recording) if result.recording.exists() else {}
     growth = _growth_mb_per_min([m for m in memory if m["t_s"] >= 30 * minutes])
     lag_p99 = max((x["p99_s"] for x in report.get("recorder_lag", [])), default=float("inf"))
+    backlog_p99 = max((x["p99_s"] for x in recorder.get("backlog", [])), default=float("inf"))
     checks = {
         "no fault": result.exit_code in (ExitCode.OK, ExitCode.EXPECTATIONS),
         f"memory growth < {MAX_GROWTH_MB_PER_MIN:g} MB/min (second half)":
             bool(growth) and all(g < MAX_GROWTH_MB_PER_MIN for g in growth.values()),
         "every thumb sample recorded": report.get("thumb_samples_missing") == 0,
-        f"recorder lag p99 < {MAX_LAG_S:g} s": lag_p99 < MAX_LAG_S,
+        f"recorder receipt lag p99 < {MAX_LAG_S:g} s": lag_p99 < MAX_LAG_S,
+        f"recorder backlog p99 < {MAX_LAG_S:g} s": backlog_p99 < MAX_LAG_S,
+        "the recorder refused nothing": recorder.get("refused") == {},
     }
     return {"minutes": minutes, "exit_code": int(result.exit_code), "message": result.message,
-            "memory_mb": memory, "growth_mb_per_min": growth, **report, "checks": checks,
+            "memory_mb": memory, "growth_mb_per_min": growth, **report,
+            "recorder_backlog": recorder.get("backlog", []),
+            "recorder_refused": recorder.get("refused"), "checks": checks,
             "passed": all(checks.values())}
 
 
@@ -146,6 +155,10 @@ def main(args: argparse.Namespace) -> int:
         lines.append(f"  {role}: period error p99 {rows[-1]['period_err_p99_ms']:.2f} ms, late "
                      f"{100 * rows[-1]['late_share']:.2f} %, overruns per minute "
                      f"{[r['overruns'] for r in rows]}")
+    for name, rows in (("receipt lag", verdict.get("recorder_lag", [])),
+                       ("backlog", verdict["recorder_backlog"])):
+        lines.append(f"  recorder {name} p99 per minute (ms): "
+                     f"{[round(1e3 * r['p99_s'], 1) for r in rows]}")
     lines += [f"  {'PASS' if ok else 'FAIL'} {name}" for name, ok in verdict["checks"].items()]
     lines.append(f"  {out / 'soak.json'}")
     sys.stdout.write("\n".join(lines) + "\n")

@@ -306,6 +306,10 @@ def test_soak_writes_its_verdict(tmp_path, capsys):
                                             "recorder"}
     assert set(verdict["loops"]) == {"thumb", "index", "master", "slave"}
     assert verdict["thumb_samples_missing"] == 0
+    # the recorder's own statistics came back from the recording's metadata
+    assert verdict["recorder_refused"] == {}
+    assert verdict["recorder_backlog"] and all(0.0 <= r["p99_s"] <= r["max_s"]
+                                               for r in verdict["recorder_backlog"])
     out = capsys.readouterr().out
     assert all(("PASS " + name in out) or ("FAIL " + name in out) for name in verdict["checks"])
     assert main(["soak", "--minutes", "0"]) == 2

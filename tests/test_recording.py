@@ -18,9 +18,16 @@ from contract import messages
 from contract.errors import InputError
 from contract.messages import DeviceState, MasterTelemetry, SlaveTelemetry, decode
 from contract.streams import NOT_A_STREAM
-from teleop_app.record_tap import RecordTap
+from teleop_app.record_tap import Backlog, RecordTap
 from teleop_app.record_writer import OffloadedRecorder
-from teleop_app.recording import McapRecorder, read_metadata, read_recording, stream_key
+from teleop_app.recording import (
+    RECORDER_STATS,
+    McapRecorder,
+    read_metadata,
+    read_recorder_stats,
+    read_recording,
+    stream_key,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -317,15 +324,17 @@ def test_the_realtime_tap_stores_payloads_as_they_came_and_counts_what_it_refuse
     under its stream with its own seq, stamp and receipt time; a payload of another type, an
     unknown key and a NaN are refused and counted by stream and reason; the file stays
     readable."""
-    path, times = tmp_path / "r.mcap", iter([0.5, 0.6, 0.7, 0.8, 0.9])
+    path = tmp_path / "r.mcap"
     good = DeviceState(seq=3, stamp=0.25, p_Nm=[0.01, -0.03, 0.0]).encode()
     with McapRecorder(path) as rec:
-        tap = RecordTap(rec, lambda: next(times))
-        tap("thumb/state", good, 0.0)
-        tap("master/object_cmd", good, 0.0)  # a DeviceState on the object-command stream
-        tap("made/up", good, 0.0)
-        tap("index/state", good.replace(b'"stamp":0.25', b'"stamp":NaN'), 0.0)
-        tap("index/state", good.replace(b"0.01", b"null"), 0.0)
+        t0 = time.perf_counter() - 0.5  # the run started 0.5 s ago
+        tap = RecordTap(rec, lambda t_receipt: t_receipt - t0)  # receipt -> run time
+        tap("thumb/state", good, t0 + 0.5)
+        tap("master/object_cmd", good, t0 + 0.5)  # a DeviceState on the object-command stream
+        tap("made/up", good, t0 + 0.5)
+        tap("index/state", good.replace(b'"stamp":0.25', b'"stamp":NaN'), t0 + 0.5)
+        tap("index/state", good.replace(b"0.01", b"null"), t0 + 0.5)
+        rec.metadata(RECORDER_STATS, tap.metadata())
     assert tap.refused == {("master/object_cmd", "not a payload of type object_cmd"): 1,
                            ("made/up", NOT_A_STREAM): 1,
                            ("index/state", "a negative seq or a non-finite stamp"): 1,
@@ -333,5 +342,22 @@ def test_the_realtime_tap_stores_payloads_as_they_came_and_counts_what_it_refuse
     with path.open("rb") as fh:
         (_, channel, record), = make_reader(fh).iter_messages()
     assert (channel.topic, record.data, record.sequence) == ("thumb/state", good, 3)
-    assert (record.publish_time, record.log_time) == (250_000_000, 500_000_000)
+    assert record.publish_time == 250_000_000
+    assert record.log_time == pytest.approx(500_000_000, abs=1)
     assert [(k, m.seq) for k, m, _ in read_recording(path)] == [("thumb/state", 3)]
+    stats = read_recorder_stats(path)  # the recorder's own statistics, from the summary
+    assert stats["messages"] == 1 and sum(stats["refused"].values()) == 4
+    assert stats["refused"]["made/up: " + NOT_A_STREAM] == 1
+    (minute,) = stats["backlog"]
+    assert minute["minute"] == 0 and 0.0 <= minute["median_s"] <= minute["max_s"] < 1.0
+    assert read_recorder_stats(tmp_path / "missing.mcap") == {}
+
+
+def test_the_backlog_is_summarised_per_minute_of_receipt():
+    backlog = Backlog()
+    for i in range(200):  # two minutes and a bit: waits 1 ms, then 2 ms, then 3 ms
+        backlog.add(i * 0.65, 1e-3 * (1 + int(i * 0.65 // 60)))
+    rows = backlog.summary()
+    assert [r["minute"] for r in rows] == [0, 1, 2]
+    assert [r["median_s"] for r in rows] == pytest.approx([1e-3, 2e-3, 3e-3], rel=0.05)
+    assert all(r["median_s"] <= r["p99_s"] <= r["max_s"] for r in rows)

@@ -38,6 +38,9 @@ log = logging.getLogger(__name__)
 
 _ORIGINS_KEPT = 256  # trace origins remembered per stream (covers any delay line)
 _QUEUE = 1 << 16  # samples a subscriber's channel holds before Zenoh waits
+#: payloads the recorder's tap holds before it refuses more: 47 s of a full run, ~130 MB
+PAYLOAD_BACKLOG = 1 << 18
+BACKLOG_FULL = "backlog full"
 #: a start announcement is accepted only this close to now (the launcher announces 0.3 s
 #: ahead; two hosts' clocks must agree to within it)
 START_WINDOW_S = CLOCK_SKEW_S
@@ -134,6 +137,7 @@ class ZenohBus(Bus):
         self._handlers: dict[str, list[tuple[Handler, Impairment | None]]] = {}
         self._tap_messages: Handler | None = None
         self._tap_payloads: PayloadHandler | None = None
+        self._backlog: collections.deque[tuple[str, bytes, float]] = collections.deque()
         self._live_handlers: list[LivelinessHandler] = []
         self._line = DelayLine()
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -176,9 +180,28 @@ class ZenohBus(Bus):
         self._tap_messages = handler
 
     def subscribe_payloads(self, handler: PayloadHandler) -> None:
-        """Every data stream of the session as the bytes that came, ``handler(key, payload,
-        t)``, undecoded (the recorder's tap: it stores them, contract.envelope)."""
-        self._tap()
+        """Every data stream of the session as the bytes that came, undecoded (the recorder's
+        tap: it stores them, contract.envelope): ``poll`` calls ``handler(key, payload,
+        t_receipt)``, ``t_receipt`` the ``perf_counter`` time at which Zenoh handed it over.
+
+        Unlike the other subscriptions this one copies each sample out in Zenoh's receive
+        thread (a short callback): a sample waiting in Zenoh's own queue holds its whole
+        receive buffer (about 20 kB a sample here: a recorder 4 s behind held 400 MB), a copied
+        payload only its bytes. At most ``PAYLOAD_BACKLOG`` wait; beyond that a payload is
+        refused (``rejected``, "backlog full").
+        """
+        if self._handlers or self._tapped:
+            raise RuntimeError("a tap of every stream is a bus's only subscription")
+        backlog, cut, clock = self._backlog, len(self.prefix), time.perf_counter
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            key = str(sample.key_expr)[cut:]
+            if len(backlog) < PAYLOAD_BACKLOG:
+                backlog.append((key, sample.payload.to_bytes(), clock()))
+            else:
+                self.rejected[key, BACKLOG_FULL] += 1
+
+        self._declared.append(self._zs.declare_subscriber(self.prefix + "*/*", on_sample))
         self._tap_payloads = handler
 
     @property
@@ -197,7 +220,7 @@ class ZenohBus(Bus):
 
     def poll(self, t: float) -> int:
         if self._tap_payloads is not None:
-            n = self._poll_payloads(self._tap_payloads, t)
+            n = self._poll_payloads(self._tap_payloads, t)  # their own receipt times
         else:
             n = self._poll_messages(t)
         n += self._line.deliver_due(t)
@@ -208,11 +231,10 @@ class ZenohBus(Bus):
         return n
 
     def _poll_payloads(self, tap: PayloadHandler, t: float) -> int:
-        n, cut = 0, len(self.prefix)
-        for sub in self._subscribers:
-            while (sample := sub.try_recv()) is not None:
-                tap(str(sample.key_expr)[cut:], sample.payload.to_bytes(), t)
-                n += 1
+        n, backlog = 0, self._backlog
+        while backlog:
+            tap(*backlog.popleft())
+            n += 1
         return n
 
     def _poll_messages(self, t: float) -> int:
