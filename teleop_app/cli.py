@@ -45,7 +45,16 @@ EXIT_CODES = "exit codes: " + ", ".join(
         (ExitCode.FAULT, "runtime fault"), (ExitCode.INTERRUPTED, "interrupted (Ctrl-C)")))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _chosen(argv: list[str]) -> str | None:
+    """The subcommand ``argv`` names: its first word that is one (None for ``--help``)."""
+    return next((a for a in argv if a in SUBCOMMANDS), None)
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; only the subcommand ``argv`` names is imported for its options (so
+    ``teleop --help`` imports none and ``teleop node …`` only the node's); without ``argv``
+    every subcommand's options (for the docs and tests)."""
+    chosen = None if argv is None else _chosen(argv)
     parser = argparse.ArgumentParser(prog="teleop", description=__doc__.splitlines()[0],
                                      epilog=EXIT_CODES)
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
@@ -57,13 +66,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module, help_text) in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=help_text, parents=[verbose], epilog=EXIT_CODES)
-        importlib.import_module(module).add_arguments(p)
+        if argv is None or name == chosen:
+            importlib.import_module(module).add_arguments(p)
         p.set_defaults(_module=module)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse exits 2 on bad usage, 0 on --help

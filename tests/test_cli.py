@@ -6,6 +6,7 @@ import csv
 import json
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -282,3 +283,30 @@ def test_verbose_after_the_subcommand_and_the_exit_codes_in_the_help(tmp_path, c
         flat = " ".join(text.split())
         assert "exit codes: 0 ok, 1 an expectation failed, 2 invalid input" in flat
         assert "3 runtime fault" in flat
+
+
+def test_the_help_imports_only_what_the_command_needs():
+    """``teleop --help`` imports no subcommand (and no numpy); ``teleop run --help`` the run's
+    module and not the dashboard's Qt; every subcommand still shows its options."""
+    probe = textwrap.dedent("""
+        import contextlib, io, sys
+        from teleop_app.cli import main
+        with contextlib.redirect_stdout(io.StringIO()) as out:
+            main(sys.argv[1:])
+        mods = sys.modules
+        print("teleop_app.run" in mods, "numpy" in mods, "gui.cli" in mods, "PySide6" in mods)
+        print(out.getvalue())
+    """)
+
+    def probe_of(*argv):
+        done = subprocess.run([sys.executable, "-c", probe, *argv], capture_output=True,
+                              text=True, cwd=ROOT, check=True)
+        flags, _, text = done.stdout.partition("\n")
+        return flags.split(), text
+
+    flags, text = probe_of("--help")
+    assert flags == ["False", "False", "False", "False"], flags
+    assert all(name in text for name in ("run", "node", "dashboard", "soak"))
+    flags, text = probe_of("run", "--help")
+    assert flags[0] == "True" and flags[2:] == ["False", "False"], flags
+    assert "--lockstep" in text and "--realtime" in text
