@@ -26,6 +26,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "dashboard": ("gui.cli", "live or replayed Qt plots of a run; --screenshot for a PNG"),
     "node": ("teleop_app.node_process", "one realtime process of a run (started by teleop run)"),
     "soak": ("teleop_app.soak", "a long realtime hold with a verdict on memory and timing"),
+    "sweep": ("teleop_app.sweep", "a study: one lockstep run per cell of a grid of keys"),
     "credentials": ("teleop_app.credentials_command",
                     "credentials for a run whose nodes start on another host"),
 }

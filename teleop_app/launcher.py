@@ -156,7 +156,7 @@ def run_realtime(
     from teleop_app.scenario import load_scenario
 
     scenario = load_scenario(scenario_path, overrides)  # InputError before any process
-    _compile_kernels_once()
+    compile_kernels_once()
     scenario_path, out_dir = Path(scenario_path).resolve(), Path(out_dir).resolve()
     unknown = sorted(set(remote_roles) - set(ROLES))
     if unknown:
@@ -228,7 +228,7 @@ def run_realtime(
                           time.perf_counter() - wall0)
 
 
-def _compile_kernels_once() -> None:
+def compile_kernels_once() -> None:
     """On a cold kernel cache (a new install or an edited source tree), compile every kernel
     here once (``warm_up_all``), so the node processes load them instead of all compiling the
     same kernels at once on two cores (~4x slower)."""

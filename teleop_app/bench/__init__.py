@@ -30,7 +30,7 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 #: Section modules under teleop_app/bench/, run in this order.
-SECTIONS = ["mapping", "slave", "devices", "runtime", "transparency"]
+SECTIONS = ["mapping", "slave", "devices", "runtime", "sweep", "transparency"]
 SCHEMA_VERSION = 1
 
 
