@@ -111,13 +111,19 @@ def _add_object(spec: mujoco.MjSpec, obj: ObjectConfig) -> None:
     )
 
 
-def load_hand(obj: ObjectConfig | None = None, timestep: float = 1e-3) -> HandModel:
-    """Compile hand + object for MuJoCo and load the hand in Pinocchio from the same MJCF."""
+def hand_spec(obj: ObjectConfig | None = None) -> mujoco.MjSpec:
+    """The hand's MJCF with the object and its support added: the model a run simulates
+    (``spec.compile()``; ``spec.to_xml()`` after it writes it out as one file)."""
     obj = obj or ObjectConfig()
     obj.validate()
     spec = mujoco.MjSpec.from_file(str(MODEL_PATH))
     _add_object(spec, obj)
-    m = spec.compile()
+    return spec
+
+
+def load_hand(obj: ObjectConfig | None = None, timestep: float = 1e-3) -> HandModel:
+    """Compile hand + object for MuJoCo and load the hand in Pinocchio from the same MJCF."""
+    m = hand_spec(obj).compile()
     m.opt.timestep = timestep
     pm = pin.buildModelFromMJCF(str(MODEL_PATH))
     names = [f"{f}_{j}" for f in FINGERS for j in JOINTS]

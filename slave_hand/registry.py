@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from types import MappingProxyType
 
+import mujoco
+
 from slave_hand.config import SlaveConfig
 from slave_hand.controllers import is_torque_controller
 from slave_hand.hand_plugin import SlaveHandPlugin
@@ -39,6 +41,33 @@ BUILDERS: Mapping[str, Callable[[SlaveConfig], SlaveHandPlugin]] = MappingProxyT
     "dlr_hit_ii": _dlr_hit_ii,
     "soft_pinch": _soft_pinch,
 })
+
+
+def _dlr_hit_ii_scene(config: SlaveConfig) -> mujoco.MjSpec:
+    from slave_hand.model import hand_spec
+
+    return hand_spec(config.object)
+
+
+def _soft_pinch_scene(config: SlaveConfig) -> mujoco.MjSpec:
+    from slave_hand.pinch_model import MODEL_PATH
+
+    return mujoco.MjSpec.from_file(str(MODEL_PATH))
+
+
+#: slave.hand -> the MuJoCo model that hand simulates, its object placed as configured
+SCENES: Mapping[str, Callable[[SlaveConfig], mujoco.MjSpec]] = MappingProxyType({
+    "dlr_hit_ii": _dlr_hit_ii_scene,
+    "soft_pinch": _soft_pinch_scene,
+})
+
+
+def scene_xml(config: SlaveConfig) -> str:
+    """The composed model of the hand ``config.hand`` names as one MJCF document (what
+    MuJoCo's own viewer opens)."""
+    spec = SCENES[config.hand](config)
+    spec.compile()
+    return spec.to_xml()
 
 
 def build_hand(config: SlaveConfig) -> SlaveHandPlugin:

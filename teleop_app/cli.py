@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "export": ("teleop_app.export", "export a recording as CSV files"),
     "report": ("teleop_app.report", "render the report figures of a recording"),
     "analyze": ("teleop_app.analyze", "grasp analysis of a scenario's initial grasp"),
+    "model": ("teleop_app.model_command", "write a scenario's composed MuJoCo model (MJCF)"),
     "dashboard": ("gui.cli", "live or replayed Qt plots of a run; --screenshot for a PNG"),
     "node": ("teleop_app.node_process", "one realtime process of a run (started by teleop run)"),
     "soak": ("teleop_app.soak", "a long realtime hold with a verdict on memory and timing"),

@@ -188,8 +188,10 @@ class Progress:
             self.done += 1
             self.failed += row["exit_code"] not in (ExitCode.OK, ExitCode.EXPECTATIONS)
         elapsed = time.perf_counter() - self.t0
-        sys.stderr.write(f"\rsweep: {self.done}/{self.total} cells ({self.skipped} already "
-                         f"done, {self.failed} faulted), {elapsed:.0f} s")
+        line = (f"sweep: {self.done}/{self.total} cells ({self.skipped} already done, "
+                f"{self.failed} faulted), {elapsed:.0f} s")
+        # rewritten in place on a terminal, a line each in a log
+        sys.stderr.write(f"\r{line}" if sys.stderr.isatty() else f"{line}\n")
         sys.stderr.flush()
 
 
@@ -252,7 +254,6 @@ def sweep(scenario_path: Path, grid: dict[str, list[str]], out: Path, base: Sequ
             save()
     except KeyboardInterrupt:
         save()
-        sys.stderr.write("\n")
         raise
     finally:
         client = getattr(pool, "_client", None)  # a Dask executor's client
@@ -260,7 +261,8 @@ def sweep(scenario_path: Path, grid: dict[str, list[str]], out: Path, base: Sequ
             pool.shutdown(wait=True, cancel_futures=True)
         else:  # Dask's executor has no cancel_futures; closing the client cancels them
             client.close()
-    sys.stderr.write("\n")
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
     return save()
 
 

@@ -23,7 +23,7 @@ FLOORS: tuple[tuple[str, tuple[str, ...]], ...] = (
                   "teleop_app.transparency")),
     ("edges", ("teleop_app.cli", "teleop_app.run", "teleop_app.report", "teleop_app.analyze",
                "teleop_app.bench", "teleop_app.soak", "teleop_app.sweep",
-               "teleop_app.credentials_command",
+               "teleop_app.credentials_command", "teleop_app.model_command",
                "gui")),
 )
 STREAM_KEY = re.compile(r"""["'](thumb|index|master|slave)/(state|force_\w+|object_cmd|"""
