@@ -21,12 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from contract.errors import ExitCode
+from teleop_app.cli_args import add_scenario_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", type=Path, help="scenario TOML file")
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="TABLE.KEY=VALUE", help="override one scenario key (repeatable)")
+    add_scenario_arguments(parser)
     parser.add_argument("--json", type=Path, default=None, metavar="PATH",
                         help="also write the analysis as JSON")
 

@@ -9,11 +9,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from teleop_app.cli_args import add_scenario_arguments
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", type=Path, help="scenario TOML file")
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="TABLE.KEY=VALUE", help="override one scenario key (repeatable)")
+    add_scenario_arguments(parser)
     parser.add_argument("--out", type=Path, required=True, metavar="FILE",
                         help="the MJCF file to write")
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from contract.errors import ExitCode, InputError
+from teleop_app.cli_args import add_scenario_arguments
 from teleop_app.paths import output_dir
 from teleop_app.recording import RECORDING, recording_metadata, versions
 
@@ -205,7 +206,7 @@ def _fmt(value: Any) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", type=Path, help="scenario TOML file")
+    add_scenario_arguments(parser)
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", dest="mode", action="store_const", const="lockstep",
                       help="one process, simulated clock, deterministic")
@@ -214,8 +215,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(mode="realtime")
     parser.add_argument("--out", type=Path, default=None, metavar="DIR",
                         help="output directory (default runs/<scenario name>)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="TABLE.KEY=VALUE", help="override one scenario key (repeatable)")
     parser.add_argument("--dashboard", action="store_true", help="show the live dashboard")
     parser.add_argument("--no-report", dest="report", action="store_false",
                         help="skip the report figures")

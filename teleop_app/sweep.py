@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from contract.errors import ExitCode, InputError
+from teleop_app.cli_args import add_scenario_arguments
 
 log = logging.getLogger(__name__)
 
@@ -290,11 +291,9 @@ def plot_results(out: Path, x: str, y: str, metric: str) -> Path:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", type=Path, help="scenario TOML file")
+    add_scenario_arguments(parser, set_help="override a key in every cell")
     parser.add_argument("--grid", action="append", default=[], metavar="TABLE.KEY=V1,V2,…",
                         help="a key and its values (repeatable: the cells are the product)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="TABLE.KEY=VALUE", help="override a key in every cell")
     parser.add_argument("--repeat", type=int, default=1, metavar="N",
                         help="run every cell N times, seeds scenario.seed + 0..N-1")
     parser.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
