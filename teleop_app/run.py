@@ -113,16 +113,36 @@ def render_report(recording: Path, out_dir: Path) -> list[Path]:
     return list(render(recording, out_dir))
 
 
+class RunResult(NamedTuple):
+    """A finished run: its exit code, the summary written to summary.json, and what the
+    expectations were judged on: the recorded streams (None: no readable recording) and the
+    slave frame."""
+
+    exit_code: int
+    summary: dict[str, Any]
+    streams: Any
+    frame: Any
+
+
 def run(scenario_path: Path, overrides: list[str], out_dir: Path, mode: str,
         dashboard: bool = False, report: bool = True) -> tuple[int, dict[str, Any]]:
     """Run one scenario end to end; returns (exit code, summary written to summary.json)."""
-    from teleop_app.expectations import SlaveFrame, evaluate
-    from teleop_app.export import load_streams
     from teleop_app.scenario import load_scenario
 
     scenario = load_scenario(scenario_path, overrides)
+    result = run_scenario(scenario, out_dir, mode, dashboard, report)
+    return result.exit_code, result.summary
+
+
+def run_scenario(scenario: Scenario, out_dir: Path, mode: str, dashboard: bool = False,
+                 report: bool = True) -> RunResult:
+    """:func:`run` of a loaded scenario, also handing back the streams it judged (a study
+    computes its metrics from them instead of reading the recording again)."""
+    from teleop_app.expectations import SlaveFrame, evaluate
+    from teleop_app.export import load_streams
+
     if mode == "lockstep" and dashboard:
-        raise InputError(f"{scenario_path}: --dashboard: needs the realtime runner")
+        raise InputError(f"{scenario.path}: --dashboard: needs the realtime runner")
     out_dir = output_dir(out_dir, "--out")
     outcome = (run_lockstep_scenario(scenario, out_dir) if mode == "lockstep"
                else run_realtime_scenario(scenario, out_dir, dashboard))
@@ -160,7 +180,7 @@ def run(scenario_path: Path, overrides: list[str], out_dir: Path, mode: str,
         summary["files"]["report"] = [str(p) for p in render_report(recording,
                                                                     out_dir / REPORT_DIR)]
         write_summary(out_dir, summary)
-    return exit_code, summary
+    return RunResult(exit_code, summary, streams, frame)
 
 
 def write_summary(out_dir: Path, summary: dict[str, Any]) -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -28,7 +29,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -105,21 +106,16 @@ def validate(scenario_path: Path, base: Sequence[str], cells: Iterable[Cell]) ->
             raise InputError(f"cell {' '.join(cell.overrides)}: {exc}") from None
 
 
-def metrics_of(recording: Path, scenario: Any) -> dict[str, float]:
-    """The tracking, force and passivity numbers of one run, from its recording."""
+def metrics_of(streams: Any, frame: Any) -> dict[str, float]:
+    """The tracking, force and passivity numbers of one run, from its recorded streams."""
     from teleop_app.expectations import (
-        SlaveFrame,
         fingertip_velocity_rms,
         ledger_margins,
         max_rendered_force,
         tracking_error,
     )
-    from teleop_app.export import load_streams
 
-    streams = load_streams(recording)
-    slave = scenario.configs.slave
-    tracking = tracking_error(streams, SlaveFrame(slave.R_Ns_Nm, slave.motion_scale,
-                                                  slave.rotation_scale))
+    tracking = tracking_error(streams, frame)
     margins = ledger_margins(streams)
     nan = float("nan")
     return {"tracking_rms_mm": nan if tracking is None else 1e3 * tracking.rms_m,
@@ -133,24 +129,23 @@ def run_cell(scenario_path: Path, base: Sequence[str], cell: Cell, cell_dir: Pat
              keep_recording: bool) -> dict[str, Any]:
     """Run one cell in lockstep; its row (also written to ``cell_dir/row.json``)."""
     from teleop_app.recording import RECORDING
-    from teleop_app.run import run
+    from teleop_app.run import run_scenario
     from teleop_app.scenario import load_scenario
 
     t0 = time.perf_counter()
-    overrides = [*base, *cell.overrides]
-    code, summary = run(scenario_path, overrides, cell_dir, "lockstep", report=False)
-    recording = cell_dir / RECORDING
+    scenario = load_scenario(scenario_path, [*base, *cell.overrides])
+    code, summary, streams, frame = run_scenario(scenario, cell_dir, "lockstep", report=False)
     row: dict[str, Any] = {"cell": cell.id, "seed": cell.seed, "exit_code": int(code),
                            "message": summary["message"], **dict(cell.values)}
     if code == ExitCode.INTERRUPTED:  # Ctrl-C reached the worker too: not a finished cell
         return row
-    if summary["files"]["recording"]:
-        row |= metrics_of(recording, load_scenario(scenario_path, overrides))
+    if streams is not None:
+        row |= metrics_of(streams, frame)
     for check in summary["expectations"]:
         row[f"expect.{check['name']}"] = check["measured"]
         row[f"expect.{check['name']}.passed"] = check["passed"]
     if not keep_recording:
-        recording.unlink(missing_ok=True)
+        (cell_dir / RECORDING).unlink(missing_ok=True)
     row["wall_s"] = round(time.perf_counter() - t0, 3)
     (cell_dir / ROW).write_text(json.dumps(row, default=str) + "\n")
     return row
@@ -166,11 +161,11 @@ def write_results(path: Path, grid_keys: Sequence[str], rows: Sequence[dict[str,
         writer = csv.DictWriter(f, columns, restval="")
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: _cell(v) for k, v in row.items()})
+            writer.writerow({k: _csv_value(v) for k, v in row.items()})
     tmp.replace(path)  # a reader never sees half a file
 
 
-def _cell(value: Any) -> Any:
+def _csv_value(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return ""
     return value
@@ -196,12 +191,19 @@ class Progress:
         sys.stderr.flush()
 
 
+@contextlib.contextmanager
 def executor(jobs: int | None = None, scheduler: str | None = None
-             ) -> concurrent.futures.Executor:
+             ) -> Iterator[concurrent.futures.Executor]:
     """Where the cells run: a local process pool of ``jobs`` workers (default: the cores), or
-    the Dask cluster at ``scheduler`` (``tcp://HOST:PORT``; the optional ``distributed``)."""
+    the Dask cluster at ``scheduler`` (``tcp://HOST:PORT``; the optional ``distributed``);
+    left, it cancels the cells not started."""
     if scheduler is None:
-        return concurrent.futures.ProcessPoolExecutor(max_workers=jobs or os.cpu_count() or 1)
+        pool = concurrent.futures.ProcessPoolExecutor(max_workers=jobs or os.cpu_count() or 1)
+        try:
+            yield pool
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+        return
     try:
         import distributed
     except ImportError:
@@ -211,7 +213,10 @@ def executor(jobs: int | None = None, scheduler: str | None = None
         client = distributed.Client(scheduler, timeout=10)
     except (OSError, TimeoutError) as exc:
         raise InputError(f"--scheduler {scheduler}: no Dask scheduler there ({exc})") from None
-    return client.get_executor()
+    try:
+        yield client.get_executor()
+    finally:  # Dask's executor has no cancel_futures: closing the client cancels them
+        client.close()
 
 
 def sweep(scenario_path: Path, grid: dict[str, list[str]], out: Path, base: Sequence[str] = (),
@@ -242,26 +247,20 @@ def sweep(scenario_path: Path, grid: dict[str, list[str]], out: Path, base: Sequ
         write_results(out / RESULTS, list(grid), done)
         return done
 
-    pool = executor(jobs, scheduler)
     try:
-        futures = [pool.submit(run_cell, scenario_path, list(base), cell,
-                               out / CELLS / cell.id, keep_recordings) for cell in todo]
-        for future in concurrent.futures.as_completed(futures):
-            row = future.result()
-            if row["exit_code"] == ExitCode.INTERRUPTED:
-                raise KeyboardInterrupt
-            rows[row["cell"]] = row
-            progress.step(row)
-            save()
+        with executor(jobs, scheduler) as pool:
+            futures = [pool.submit(run_cell, scenario_path, list(base), cell,
+                                   out / CELLS / cell.id, keep_recordings) for cell in todo]
+            for future in concurrent.futures.as_completed(futures):
+                row = future.result()
+                if row["exit_code"] == ExitCode.INTERRUPTED:
+                    raise KeyboardInterrupt
+                rows[row["cell"]] = row
+                progress.step(row)
+                save()
     except KeyboardInterrupt:
         save()
         raise
-    finally:
-        client = getattr(pool, "_client", None)  # a Dask executor's client
-        if client is None:
-            pool.shutdown(wait=True, cancel_futures=True)
-        else:  # Dask's executor has no cancel_futures; closing the client cancels them
-            client.close()
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     return save()
