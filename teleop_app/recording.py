@@ -159,8 +159,7 @@ class McapRecorder:
         came on ``key`` at run time ``t`` (s); ``flush`` False leaves handing the file to the
         OS to the caller's :meth:`flush`."""
         with self._lock:
-            if self._closed:
-                raise RuntimeError(f"recording {self.path} is closed")
+            self._check_open()
             channel = self._channel_of_key.get(key)
             if channel is None:
                 channel = self._channel_of_key[key] = self._file.channel(
@@ -173,9 +172,12 @@ class McapRecorder:
     def metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Add a metadata record ``name`` (e.g. the recorder's own statistics at the end)."""
         with self._lock:
-            if self._closed:
-                raise RuntimeError(f"recording {self.path} is closed")
+            self._check_open()
             self._file.metadata(name, data)
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError(f"recording {self.path} is closed")
 
     def flush(self) -> None:
         """Hand what is written to the OS (a killed process then loses at most the open

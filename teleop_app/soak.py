@@ -113,7 +113,7 @@ def soak(minutes: float, out_dir: Path) -> dict[str, Any]:
                           on_started=on_started)
     done.set()
     report = _per_minute(result.recording) if result.recording.exists() else {}
-    recorder = read_recorder_stats(result.recording) if result.recording.exists() else {}
+    recorder = read_recorder_stats(result.recording)  # {} when there is none
     growth = _growth_mb_per_min([m for m in memory if m["t_s"] >= 30 * minutes])
     lag_p99 = max((x["p99_s"] for x in report.get("recorder_lag", [])), default=float("inf"))
     backlog_p99 = max((x["p99_s"] for x in recorder.get("backlog", [])), default=float("inf"))

@@ -176,7 +176,8 @@ class ZenohBus(Bus):
 
     def subscribe_all(self, handler: Handler) -> None:
         """Every data stream of the session, decoded and unimpaired (the dashboard's tap)."""
-        self._tap()
+        self._only_tap()
+        self._declare(self.prefix + "*/*")
         self._tap_messages = handler
 
     def subscribe_payloads(self, handler: PayloadHandler) -> None:
@@ -190,8 +191,7 @@ class ZenohBus(Bus):
         payload only its bytes. At most ``PAYLOAD_BACKLOG`` wait; beyond that a payload is
         refused (``rejected``, "backlog full").
         """
-        if self._handlers or self._tapped:
-            raise RuntimeError("a tap of every stream is a bus's only subscription")
+        self._only_tap()
         backlog, cut, clock = self._backlog, len(self.prefix), time.perf_counter
 
         def on_sample(sample: zenoh.Sample) -> None:
@@ -213,14 +213,13 @@ class ZenohBus(Bus):
     def _tapped(self) -> bool:
         return self._tap_messages is not None or self._tap_payloads is not None
 
-    def _tap(self) -> None:
+    def _only_tap(self) -> None:
         if self._handlers or self._tapped:
             raise RuntimeError("a tap of every stream is a bus's only subscription")
-        self._declare(self.prefix + "*/*")
 
     def poll(self, t: float) -> int:
         if self._tap_payloads is not None:
-            n = self._poll_payloads(self._tap_payloads, t)  # their own receipt times
+            n = self._poll_payloads(self._tap_payloads)  # with their own receipt times
         else:
             n = self._poll_messages(t)
         n += self._line.deliver_due(t)
@@ -230,7 +229,7 @@ class ZenohBus(Bus):
                 live_handler(node, alive)
         return n
 
-    def _poll_payloads(self, tap: PayloadHandler, t: float) -> int:
+    def _poll_payloads(self, tap: PayloadHandler) -> int:
         n, backlog = 0, self._backlog
         while backlog:
             tap(*backlog.popleft())
